@@ -1,0 +1,18 @@
+"""rbot: sparse region-based 6-DoF tracking of known rigid objects in colour video, on a CPU.
+
+Pipeline: mesh -> Body -> Templates (offline) -> Tracker.track(frame, T_camera_body) -> pose.
+Importing rbot never imports OpenGL; rbot.render does, lazily.
+"""
+__version__ = "0.1.0"
+
+from .body import Body
+from .camera import RBOT_INTRINSICS, Intrinsics
+from .errors import DatasetError, InputError, MeshError, RbotError, RenderError, TemplateFileError
+from .geometry import check_pose, exp_se3, invert, log_se3
+from .templates import TemplateConfig, Templates, generate_templates, load_or_generate
+
+__all__ = [
+    "__version__", "Body", "Intrinsics", "RBOT_INTRINSICS", "RbotError", "InputError", "MeshError",
+    "TemplateFileError", "DatasetError", "RenderError", "check_pose", "exp_se3", "log_se3", "invert",
+    "TemplateConfig", "Templates", "generate_templates", "load_or_generate",
+]

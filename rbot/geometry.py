@@ -1,0 +1,137 @@
+"""SE(3) for rbot: poses are 4x4 float64 ``T_a_b`` with p_a = T_a_b @ p_b, metres and radians.
+
+Twists are 6-vectors ``(omega, v)``: rotation (rad) first, then translation (m).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+
+_ORTHO_TOL = 1e-6
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """3x3 matrix [w]_x with [w]_x @ a == cross(w, a)."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def exp_so3(omega: np.ndarray) -> np.ndarray:
+    """Rotation matrix exp([omega]_x) (Rodrigues), omega shape (3,) in radians."""
+    omega = np.asarray(omega, dtype=np.float64)
+    theta = float(np.sqrt(omega @ omega))
+    K = skew(omega)
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    a = np.sin(theta) / theta
+    b = (1.0 - np.cos(theta)) / (theta * theta)
+    return np.eye(3) + a * K + b * K @ K
+
+
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector omega (3,) with exp_so3(omega) == R, |omega| <= pi."""
+    cos = np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)
+    theta = float(np.arccos(cos))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if theta < 1e-8:
+        return 0.5 * w
+    if np.pi - theta < 1e-4:
+        # near pi: axis from the symmetric part, sign from w
+        B = (R + np.eye(3)) * 0.5
+        axis = np.sqrt(np.clip(np.diag(B), 0.0, None))
+        k = int(np.argmax(axis))
+        axis = B[k] / axis[k]
+        axis /= np.linalg.norm(axis)
+        if axis @ w < 0:
+            axis = -axis
+        return theta * axis
+    return theta / (2.0 * np.sin(theta)) * w
+
+
+def _left_jacobian(omega: np.ndarray) -> np.ndarray:
+    theta = float(np.linalg.norm(omega))
+    K = skew(omega)
+    if theta < 1e-8:
+        return np.eye(3) + 0.5 * K + K @ K / 6.0
+    return (np.eye(3) + (1 - np.cos(theta)) / theta**2 * K
+            + (theta - np.sin(theta)) / theta**3 * K @ K)
+
+
+def exp_se3(xi: np.ndarray) -> np.ndarray:
+    """4x4 pose exp(xi^) for a twist xi = (omega, v), shape (6,)."""
+    xi = np.asarray(xi, dtype=np.float64)
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(xi[:3])
+    T[:3, 3] = _left_jacobian(xi[:3]) @ xi[3:]
+    return T
+
+
+def log_se3(T: np.ndarray) -> np.ndarray:
+    """Twist xi = (omega, v), shape (6,), with exp_se3(xi) == T."""
+    omega = log_so3(T[:3, :3])
+    v = np.linalg.solve(_left_jacobian(omega), T[:3, 3])
+    return np.concatenate([omega, v])
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4x4 pose: T_b_a from T_a_b."""
+    Ti = np.eye(4)
+    R = T[:3, :3]
+    Ti[:3, :3] = R.T
+    Ti[:3, 3] = -R.T @ T[:3, 3]
+    return Ti
+
+
+def make_pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """4x4 pose from a 3x3 rotation and a translation (3,) in metres."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = t
+    return T
+
+
+def body_update(omega: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Right-multiplied body-frame pose variation: X -> exp([omega]_x) (X + tau), as a 4x4."""
+    R = exp_so3(omega)
+    return make_pose(R, R @ np.asarray(tau, dtype=np.float64))
+
+
+def rotation_angle(R: np.ndarray) -> float:
+    """Angle of a rotation matrix in radians, in [0, pi]."""
+    return float(np.arccos(np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)))
+
+
+def check_pose(T, name: str = "T_camera_body") -> np.ndarray:
+    """Validate a rigid 4x4 pose and return it as a new float64 array.
+
+    Raises InputError when T is not 4x4, not a real floating array, not finite, has a
+    bottom row other than (0, 0, 0, 1), or a rotation that is not orthonormal with det +1.
+    """
+    arr = np.asarray(T)
+    if arr.shape != (4, 4):
+        raise InputError(f"{name} must be a 4x4 homogeneous pose matrix, got shape {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.floating):
+        raise InputError(f"{name} must be a float array (float64 preferred), got dtype {arr.dtype}")
+    arr = arr.astype(np.float64, copy=True)
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} contains NaN or infinite values")
+    if not np.allclose(arr[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+        raise InputError(f"{name} must have bottom row (0, 0, 0, 1), got {arr[3].tolist()}")
+    R = arr[:3, :3]
+    err = np.abs(R.T @ R - np.eye(3)).max()
+    if err > _ORTHO_TOL:
+        raise InputError(f"{name} rotation is not orthonormal (max |R^T R - I| = {err:.2e}); "
+                         "pass a rigid transform (no scale or shear)")
+    if np.linalg.det(R) < 0:
+        raise InputError(f"{name} rotation has det -1 (a reflection); pass a proper rotation")
+    return arr
+
+
+def orthonormalize(R: np.ndarray) -> np.ndarray:
+    """Closest rotation matrix to R (SVD), to remove round-off drift."""
+    U, _, Vt = np.linalg.svd(R)
+    Q = U @ Vt
+    if np.linalg.det(Q) < 0:
+        U[:, -1] *= -1
+        Q = U @ Vt
+    return Q
