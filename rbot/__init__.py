@@ -16,3 +16,7 @@ __all__ = [
     "TemplateFileError", "DatasetError", "RenderError", "check_pose", "exp_se3", "log_se3", "invert",
     "TemplateConfig", "Templates", "generate_templates", "load_or_generate",
 ]
+
+from .tracker import TrackResult, Tracker, TrackerConfig, track  # noqa: E402
+
+__all__ += ["Tracker", "TrackerConfig", "TrackResult", "track"]

@@ -1,0 +1,64 @@
+"""Foreground / background colour histograms over raw 8-bit RGB and their pixel posteriors."""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+
+_ALLOWED_BINS = (2, 4, 8, 16, 32, 64)
+
+
+class ColorHistograms:
+    """Joint RGB histograms with n_bins per channel (value >> (8 - log2 n_bins)).
+
+    fg, bg: (n_bins**3,) float64, each sums to 1 once initialised. posterior_f: p_f(y) =
+    H_f / (H_f + H_b) per bin (0.5 where both are empty), kept in sync with every update.
+    """
+
+    def __init__(self, n_bins: int = 32):
+        if n_bins not in _ALLOWED_BINS:
+            raise InputError(f"n_bins must be one of {_ALLOWED_BINS}, got {n_bins}")
+        self.n_bins = n_bins
+        self.shift = 8 - int(np.log2(n_bins))
+        size = n_bins**3
+        self.fg = np.zeros(size)
+        self.bg = np.zeros(size)
+        self.posterior_f = np.full(size, 0.5)
+        self.initialized = False
+
+    def bin_index(self, rgb: np.ndarray) -> np.ndarray:
+        """(..., 3) uint8 colours -> (...,) bin indices."""
+        c = (rgb >> self.shift).astype(np.intp)
+        b = self.n_bins
+        return (c[..., 0] * b + c[..., 1]) * b + c[..., 2]
+
+    def update(self, fg_pixels: np.ndarray, bg_pixels: np.ndarray, rate_f: float, rate_b: float) -> bool:
+        """H <- (1 - rate) H + rate C / sum(C) with this frame's counts C of (M, 3) uint8 pixels.
+        Rates of 1 replace the histograms (initialisation). A side with no pixel is left as is;
+        returns False if either side had none."""
+        size = self.n_bins**3
+        ok = True
+        for pixels, name, rate in ((fg_pixels, "fg", rate_f), (bg_pixels, "bg", rate_b)):
+            if len(pixels) == 0:
+                ok = False
+                continue
+            counts = np.bincount(self.bin_index(pixels), minlength=size).astype(np.float64)
+            counts /= counts.sum()
+            h = getattr(self, name)
+            if not self.initialized:
+                h[:] = counts
+            else:
+                h *= 1.0 - rate
+                h += rate * counts
+        if ok:
+            self.initialized = True
+        s = self.fg + self.bg
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self.posterior_f = np.where(s > 0, self.fg / np.where(s > 0, s, 1.0), 0.5)
+        return ok
+
+    def reset(self):
+        self.fg[:] = 0.0
+        self.bg[:] = 0.0
+        self.posterior_f[:] = 0.5
+        self.initialized = False

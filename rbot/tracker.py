@@ -1,0 +1,403 @@
+"""The online tracker: SRT3D's sparse region-based method (see docs/algorithm.md).
+
+Per frame: for each correspondence iteration i (scale s_i), build correspondence lines from the
+closest template view at the current pose, compute each line's contour-location distribution
+from the colour histograms, then take n_update_iterations Tikhonov-damped Newton steps on a
+body-frame twist.  The histograms are updated once per frame at the final pose.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+
+import numpy as np
+
+from .camera import Intrinsics
+from .correspondence import (Lines, distributions, line_pixels, min_variance, moments, segment_probabilities,
+                             step_function)
+from .errors import InputError
+from .geometry import check_pose, orthonormalize
+from .histograms import ColorHistograms
+from .optimizer import apply_update, local_derivative, newton_step, residuals_and_jacobian
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Every parameter of the tracker; defaults are SRT3D's. Lengths in pixels unless noted.
+
+    n_lines: correspondence lines per body (<= template n_points).
+    n_bins: histogram bins per colour channel (2..64, powers of two).
+    learning_rate_f / learning_rate_b: per-frame histogram update rates (1 = replace).
+    unconsidered_line_length / considered_line_length: histogram pixels skipped next to the contour /
+        taken at most per side and line.
+    function_length / distribution_length: segments of the step template / contour positions.
+    function_amplitude / function_slope: the smoothed step h_f = 1/2 - a tanh(x / (2 s)) (s = 0: sign).
+    scales: segment length (px) of correspondence iteration i; later iterations use the last value.
+    min_continuous_distance: minimum fg/bg distance of a valid line, in segments.
+    n_corr_iterations / n_update_iterations: correspondence searches per frame / Newton steps per search.
+    n_global_iterations: of the Newton steps per search, how many use the Gaussian (global) derivative.
+    learning_rate: factor of the local (finite-difference) derivative.
+    tikhonov_rotation (per rad^2) / tikhonov_translation (per m^2): constant damping of the Newton step.
+    standard_deviations: ICG-style per-iteration line standard deviations (px); empty = SRT3D weighting.
+    min_valid_lines: fewer valid lines than this -> no update in that iteration; at the end -> lost.
+    lost_threshold: TrackResult.lost when confidence < this.
+    occlusion_dilation_px: multi-body only: radius around a line centre that must not be covered by a nearer body.
+    """
+
+    n_lines: int = 200
+    n_bins: int = 32
+    learning_rate_f: float = 0.2
+    learning_rate_b: float = 0.2
+    unconsidered_line_length: float = 1.0
+    considered_line_length: float = 18.0
+    function_length: int = 8
+    distribution_length: int = 12
+    function_amplitude: float = 0.36
+    function_slope: float = 0.0
+    scales: tuple = (5, 2, 2, 1)
+    min_continuous_distance: float = 6.0
+    n_corr_iterations: int = 7
+    n_update_iterations: int = 2
+    n_global_iterations: int = 1
+    learning_rate: float = 1.3
+    tikhonov_rotation: float = 5000.0
+    tikhonov_translation: float = 500000.0
+    standard_deviations: tuple = ()
+    min_valid_lines: int = 10
+    lost_threshold: float = 0.2
+    occlusion_dilation_px: float = 4.0
+
+    def __post_init__(self):
+        def need(cond, msg):
+            if not cond:
+                raise InputError(f"TrackerConfig: {msg}")
+
+        for name in ("n_lines", "n_bins", "function_length", "distribution_length", "n_corr_iterations",
+                     "n_update_iterations", "n_global_iterations", "min_valid_lines"):
+            v = getattr(self, name)
+            need(isinstance(v, (int, np.integer)) and not isinstance(v, bool), f"{name} must be an integer, got {v!r}")
+        need(self.n_lines >= 1, "n_lines must be >= 1")
+        need(self.n_bins in (2, 4, 8, 16, 32, 64), f"n_bins must be a power of two in 2..64, got {self.n_bins}")
+        for name in ("learning_rate_f", "learning_rate_b"):
+            need(0.0 < getattr(self, name) <= 1.0, f"{name} must be in (0, 1]")
+        need(self.unconsidered_line_length >= 0, "unconsidered_line_length must be >= 0")
+        need(self.considered_line_length >= 1, "considered_line_length must be >= 1")
+        need(self.function_length >= 2 and self.function_length % 2 == 0, "function_length must be even and >= 2")
+        need(self.distribution_length >= 2, "distribution_length must be >= 2")
+        need(0.0 < self.function_amplitude < 0.5, "function_amplitude must be in (0, 0.5)")
+        need(self.function_slope >= 0.0, "function_slope must be >= 0")
+        object.__setattr__(self, "scales", tuple(int(s) for s in self.scales))
+        need(len(self.scales) >= 1 and all(s >= 1 for s in self.scales), "scales must be positive integers")
+        object.__setattr__(self, "standard_deviations", tuple(float(s) for s in self.standard_deviations))
+        need(all(s > 0 for s in self.standard_deviations), "standard_deviations must be positive")
+        need(self.min_continuous_distance >= 0, "min_continuous_distance must be >= 0")
+        need(self.n_corr_iterations >= 1 and self.n_update_iterations >= 1, "iteration counts must be >= 1")
+        need(0 <= self.n_global_iterations <= self.n_update_iterations,
+             "n_global_iterations must be in 0..n_update_iterations")
+        need(self.learning_rate >= 0, "learning_rate must be >= 0")
+        need(self.tikhonov_rotation >= 0 and self.tikhonov_translation >= 0, "Tikhonov parameters must be >= 0")
+        need(0.0 <= self.lost_threshold <= 1.0, "lost_threshold must be in [0, 1]")
+        need(self.occlusion_dilation_px >= 0, "occlusion_dilation_px must be >= 0")
+
+    @property
+    def n_segments(self) -> int:
+        return self.function_length + self.distribution_length - 1
+
+    def scale(self, i: int) -> int:
+        return self.scales[i] if i < len(self.scales) else self.scales[-1]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrackerConfig":
+        unknown = set(d) - {f.name for f in fields(cls)}
+        if unknown:
+            raise InputError(f"unknown TrackerConfig fields {sorted(unknown)}")
+        return cls(**d)
+
+    @classmethod
+    def srt3d(cls, **overrides) -> "TrackerConfig":
+        """SRT3D's defaults (the same as TrackerConfig())."""
+        return cls(**overrides)
+
+    @classmethod
+    def icg(cls, **overrides) -> "TrackerConfig":
+        """ICG/M3T's region modality: per-iteration standard deviations 15, 5, 3.5, 1.5 px."""
+        base = dict(scales=(6, 4, 2, 1), standard_deviations=(15.0, 5.0, 3.5, 1.5), n_bins=16,
+                    function_amplitude=0.43, function_slope=0.5, min_continuous_distance=3.0,
+                    unconsidered_line_length=0.5, considered_line_length=20.0, n_corr_iterations=5,
+                    tikhonov_rotation=1000.0, tikhonov_translation=30000.0)
+        base.update(overrides)
+        return cls(**base)
+
+
+PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}
+
+
+@dataclass
+class TrackResult:
+    """T_camera_body: refined 4x4 pose (the input pose when lost for lack of lines);
+    n_valid_lines at the final pose; confidence in [0, 1] (mean inside/outside contrast of the
+    line segment probabilities at the final pose, see docs); lost = confidence < lost_threshold
+    or too few valid lines; n_iterations: Newton steps taken."""
+
+    T_camera_body: np.ndarray
+    n_valid_lines: int
+    confidence: float
+    lost: bool
+    n_iterations: int
+    view: int = -1
+    timings_ms: dict = field(default_factory=dict, repr=False)
+
+
+def check_frame(frame, intrinsics: Intrinsics) -> np.ndarray:
+    """Validate an (H, W, 3) uint8 RGB frame of the intrinsics' size; returns it unchanged."""
+    if not isinstance(frame, np.ndarray):
+        raise InputError(f"frame must be a numpy array (H, W, 3) uint8 RGB, got {type(frame).__name__}")
+    if frame.dtype != np.uint8:
+        raise InputError(f"frame must be uint8 RGB, got dtype {frame.dtype}; convert with "
+                         "(np.clip(img, 0, 1) * 255).astype(np.uint8) for floats in [0, 1]")
+    if frame.ndim == 2:
+        raise InputError("frame is greyscale (H, W); rbot needs colour (H, W, 3) RGB, e.g. np.dstack([g, g, g])")
+    if frame.ndim != 3 or frame.shape[2] != 3:
+        hint = " (RGBA: drop alpha with frame[..., :3])" if frame.ndim == 3 and frame.shape[2] == 4 else ""
+        raise InputError(f"frame must have shape (H, W, 3), got {frame.shape}{hint}")
+    if frame.shape[:2] != intrinsics.shape:
+        raise InputError(f"frame is {frame.shape[1]}x{frame.shape[0]} but the intrinsics are "
+                         f"{intrinsics.width}x{intrinsics.height}; resize the frame or use Intrinsics.scaled()")
+    return frame
+
+
+class _Projection:
+    """Closest view at a pose and its first n_lines points projected into the image."""
+
+    __slots__ = ("view", "points", "Xc", "z", "center", "normal", "d_f", "d_b", "ok")
+
+    def __init__(self, templates, T, n_lines, cam: Intrinsics):
+        self.view = templates.closest_view(T)
+        R, t = T[:3, :3], T[:3, 3]
+        self.points = templates.centers[self.view, :n_lines].astype(np.float64)
+        self.Xc = self.points @ R.T + t
+        self.z = self.Xc[:, 2]
+        ok = self.z > 1e-3
+        z = np.where(ok, self.z, 1.0)
+        self.center = np.column_stack([cam.fx * self.Xc[:, 0] / z + cam.cx, cam.fy * self.Xc[:, 1] / z + cam.cy])
+        n = templates.normals[self.view, :n_lines].astype(np.float64) @ R.T
+        n2 = n[:, :2]
+        norm = np.sqrt((n2 * n2).sum(axis=1))
+        ok &= norm > 1e-6
+        self.normal = n2 / np.where(norm > 1e-6, norm, 1.0)[:, None]
+        self.d_f = templates.fg_distances[self.view, :n_lines].astype(np.float64)
+        self.d_b = templates.bg_distances[self.view, :n_lines].astype(np.float64)
+        self.ok = ok
+
+
+class Tracker:
+    """Tracks one body: `track(frame, T_camera_body) -> TrackResult`.
+
+    templates: rbot.Templates of the body; intrinsics: the camera; config: TrackerConfig.
+    State: only the colour histograms, initialised from the first frame (or by reset(frame, pose)).
+    """
+
+    def __init__(self, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig()):
+        if not isinstance(config, TrackerConfig):
+            raise InputError(f"config must be a TrackerConfig, got {type(config).__name__}")
+        if not isinstance(intrinsics, Intrinsics):
+            raise InputError(f"intrinsics must be an rbot.Intrinsics, got {type(intrinsics).__name__}")
+        if config.n_lines > templates.n_points:
+            raise InputError(f"config.n_lines={config.n_lines} exceeds the {templates.n_points} points per view "
+                             "of the templates; lower n_lines or precompute with more points")
+        self.templates = templates
+        self.intrinsics = intrinsics
+        self.config = config
+        self.histograms = ColorHistograms(config.n_bins)
+        self._h_f = step_function(config.function_length, config.function_amplitude, config.function_slope)
+        self._var_min = min_variance(config.function_amplitude, config.function_slope)
+        self.occlusion = None  # callable(center (M,2), Xc (M,3)) -> keep mask, set by MultiTracker
+
+    # ------------------------------------------------------------------ construction helpers
+    @classmethod
+    def from_mesh(cls, mesh, intrinsics: Intrinsics, unit_in_metres=1.0, config: TrackerConfig = TrackerConfig(),
+                  template_config=None, cache=True, T_body_mesh=None, progress: bool = False) -> "Tracker":
+        """Build a tracker from a mesh file (or an rbot.Body), loading cached templates when they
+        match (cache=True: ~/.cache/rbot or $RBOT_CACHE; a path: that file; False: no cache)."""
+        from .body import Body
+        from .templates import TemplateConfig, default_cache_path, load_or_generate
+
+        body = mesh if isinstance(mesh, Body) else Body.from_file(mesh, unit_in_metres, T_body_mesh)
+        tcfg = template_config or TemplateConfig()
+        path = None
+        if cache is True:
+            path = default_cache_path(body, tcfg)
+        elif cache:
+            path = cache
+        t = load_or_generate(body, tcfg, path, progress=progress)
+        tracker = cls(t, intrinsics, config)
+        tracker.body = body
+        return tracker
+
+    # ------------------------------------------------------------------ public API
+    def reset(self, frame=None, T_camera_body=None) -> None:
+        """Forget the colour model; with a frame and pose, re-initialise it from them."""
+        self.histograms.reset()
+        if frame is not None:
+            if T_camera_body is None:
+                raise InputError("reset(frame, T_camera_body) needs the pose together with the frame")
+            check_frame(frame, self.intrinsics)
+            T = check_pose(T_camera_body)
+            if T[2, 3] > 0:
+                self._update_histograms(frame, _Projection(self.templates, T, self.config.n_lines, self.intrinsics))
+
+    def track(self, frame, T_camera_body) -> TrackResult:
+        """Refine T_camera_body (4x4, the pose predicted for this frame) on `frame` ((H, W, 3) uint8 RGB)."""
+        check_frame(frame, self.intrinsics)
+        T0 = check_pose(T_camera_body)
+        if T0[2, 3] <= 0:
+            return TrackResult(T0, 0, 0.0, True, 0)
+        if not self.histograms.initialized:
+            self._update_histograms(frame, _Projection(self.templates, T0, self.config.n_lines, self.intrinsics))
+            if not self.histograms.initialized:
+                return TrackResult(T0, 0, 0.0, True, 0)
+        T = T0
+        n_iter = 0
+        for i in range(self.config.n_corr_iterations):
+            T, n = self._correspondence_iteration(frame, T, i)
+            n_iter += n
+        proj = _Projection(self.templates, T, self.config.n_lines, self.intrinsics)
+        lines = self._lines(frame, T, 1, proj)
+        n_valid = 0 if lines is None else len(lines)
+        if n_valid < self.config.min_valid_lines:
+            return TrackResult(T0, n_valid, 0.0, True, n_iter, proj.view)
+        confidence = self._confidence(lines, T)
+        self._update_histograms(frame, proj)
+        return TrackResult(T, n_valid, confidence, confidence < self.config.lost_threshold, n_iter, proj.view)
+
+    # ------------------------------------------------------------------ the method
+    def _correspondence_iteration(self, frame, T, i):
+        cfg = self.config
+        scale = cfg.scale(i)
+        lines = self._lines(frame, T, scale)
+        if lines is None or len(lines) < cfg.min_valid_lines:
+            return T, 0
+        cam = self.intrinsics
+        if cfg.standard_deviations:
+            sd = cfg.standard_deviations[min(i, len(cfg.standard_deviations) - 1)]
+            weight = self._var_min / (lines.k**2 * sd * sd)
+        else:
+            weight = np.ones(len(lines))
+        n = 0
+        for j in range(cfg.n_update_iterations):
+            delta, J = residuals_and_jacobian(lines, T, cam.fx, cam.fy, cam.cx, cam.cy)
+            if j < cfg.n_global_iterations:
+                dl = (lines.mean - delta) / lines.variance
+                keep = np.ones(len(delta), dtype=bool)
+            else:
+                dl, keep = local_derivative(lines, delta, cfg.learning_rate)
+            if keep.sum() < cfg.min_valid_lines:
+                continue
+            w_h = np.where(keep, weight / lines.variance, 0.0)
+            g = J.T @ (weight * dl)
+            H = -(J.T * w_h) @ J
+            theta = newton_step(g, H, cfg.tikhonov_rotation, cfg.tikhonov_translation)
+            if theta is None:
+                continue
+            T_new = apply_update(T, theta)
+            if not np.all(np.isfinite(T_new)) or T_new[2, 3] <= 0:
+                continue
+            T = T_new
+            n += 1
+        T = T.copy()
+        T[:3, :3] = orthonormalize(T[:3, :3])
+        return T, n
+
+    def _lines(self, frame, T, scale, proj=None):
+        """Valid correspondence lines at pose T and the given scale, or None."""
+        cfg = self.config
+        cam = self.intrinsics
+        if proj is None:
+            proj = _Projection(self.templates, T, cfg.n_lines, cam)
+        ok = proj.ok.copy()
+        z = np.where(ok, proj.z, 1.0)
+        ok &= np.minimum(proj.d_f, proj.d_b) * cam.fx / (z * scale) >= cfg.min_continuous_distance
+        c = proj.center
+        W, H = cam.width, cam.height
+        cu, cv = np.floor(c[:, 0] + 0.5), np.floor(c[:, 1] + 0.5)
+        ok &= (cu >= 0) & (cu < W) & (cv >= 0) & (cv < H)
+        if self.occlusion is not None and ok.any():
+            sel = np.flatnonzero(ok)
+            ok[sel] &= self.occlusion(c[sel], proj.Xc[sel])
+        sel = np.flatnonzero(ok)
+        if len(sel) == 0:
+            return None
+        nseg = cfg.n_segments
+        u, v, k, delta_r = line_pixels(c[sel], proj.normal[sel], scale, nseg)
+        inside = ((u.min(axis=1) >= 0) & (u.max(axis=1) < W) & (v.min(axis=1) >= 0) & (v.max(axis=1) < H))
+        if not inside.all():
+            sel, u, v, k, delta_r = sel[inside], u[inside], v[inside], k[inside], delta_r[inside]
+            if len(sel) == 0:
+                return None
+        pix = frame[v, u]
+        pf = self.histograms.posterior_f[self.histograms.bin_index(pix)]
+        np.clip(pf, 1e-4, 1.0 - 1e-4, out=pf)
+        seg_f = segment_probabilities(pf, scale, nseg)
+        logp = distributions(seg_f, self._h_f, cfg.distribution_length)
+        mean, var = moments(logp, self._var_min)
+        return Lines(points_body=proj.points[sel], center=c[sel], normal=proj.normal[sel], k=k, delta_r=delta_r,
+                     mean=mean, variance=var, log_p=logp, seg_f=seg_f, scale=scale)
+
+    def _confidence(self, lines: Lines, T) -> float:
+        """Mean over lines of (foreground probability of the 6 segments inside the contour minus
+        that of the 6 segments outside it), at the final pose; clipped to [0, 1]."""
+        cam = self.intrinsics
+        delta, _ = residuals_and_jacobian(lines, T, cam.fx, cam.fy, cam.cx, cam.cy)
+        nseg = lines.seg_f.shape[1]
+        pos = np.floor(delta + nseg / 2.0 + 0.5).astype(np.intp)  # first segment outside the contour
+        offs = np.arange(1, 7)
+        inner = np.clip(pos[:, None] - offs, 0, nseg - 1)
+        outer = np.clip(pos[:, None] + offs - 1, 0, nseg - 1)
+        rows = np.arange(len(delta))[:, None]
+        contrast = lines.seg_f[rows, inner].mean(axis=1) - lines.seg_f[rows, outer].mean(axis=1)
+        return float(np.clip(contrast.mean(), 0.0, 1.0))
+
+    def _update_histograms(self, frame, proj: _Projection) -> bool:
+        """Sample fg / bg pixels along the contour normals at the projection and update the model."""
+        cfg = self.config
+        cam = self.intrinsics
+        ok = proj.ok
+        if not ok.any():
+            return False
+        c, n = proj.center[ok], proj.normal[ok]
+        fpx = cam.fx / proj.z[ok]
+        lu, lc = cfg.unconsidered_line_length, cfg.considered_line_length
+        steps = np.arange(int(np.ceil(lc)))
+        first = self.histograms.initialized
+        out = []
+        for d, sign in ((proj.d_f[ok], -1.0), (proj.d_b[ok], 1.0)):
+            count = np.floor(np.minimum(np.where(np.isfinite(d), d * fpx, np.inf) - 2 * lu, lc) + 0.5)
+            pos = c[:, None, :] + sign * (lu + steps)[None, :, None] * n[:, None, :]
+            u = np.floor(pos[..., 0] + 0.5).astype(np.intp)
+            v = np.floor(pos[..., 1] + 0.5).astype(np.intp)
+            m = (steps[None, :] < count[:, None]) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+            out.append(frame[v[m], u[m]])
+        rate_f = cfg.learning_rate_f if first else 1.0
+        rate_b = cfg.learning_rate_b if first else 1.0
+        return self.histograms.update(out[0], out[1], rate_f, rate_b)
+
+
+def track(frame, T_camera_body, mesh=None, intrinsics: Intrinsics | None = None, unit_in_metres=1.0,
+          tracker: Tracker | None = None, config: TrackerConfig = TrackerConfig()) -> TrackResult:
+    """One-body convenience: refine T_camera_body on frame. Pass a Tracker to keep its colour
+    model across frames, or mesh + intrinsics to build one (templates cached on disk)."""
+    if tracker is None:
+        if mesh is None or intrinsics is None:
+            raise InputError("rbot.track needs either tracker= or both mesh= and intrinsics=")
+        key = (str(mesh), intrinsics, unit_in_metres, config)
+        tracker = _TRACKERS.get(key)
+        if tracker is None:
+            tracker = Tracker.from_mesh(mesh, intrinsics, unit_in_metres, config)
+            _TRACKERS.clear()
+            _TRACKERS[key] = tracker
+    return tracker.track(frame, T_camera_body)
+
+
+_TRACKERS: dict = {}
