@@ -17,6 +17,6 @@ __all__ = [
     "TemplateConfig", "Templates", "generate_templates", "load_or_generate",
 ]
 
-from .tracker import TrackResult, Tracker, TrackerConfig, track  # noqa: E402
+from .tracker import MultiTracker, TrackResult, Tracker, TrackerConfig, track  # noqa: E402
 
-__all__ += ["Tracker", "TrackerConfig", "TrackResult", "track"]
+__all__ += ["MultiTracker", "Tracker", "TrackerConfig", "TrackResult", "track"]

@@ -41,17 +41,210 @@ def _cmd_precompute(args) -> int:
     return 0
 
 
+BUNDLED = Path(__file__).resolve().parent.parent / "meshes"
+
+
+def _centred_body(path, unit, center: bool):
+    """Body from a mesh file; center=True moves the origin to the bounding-box middle (as RBOT)."""
+    import numpy as np
+
+    from .body import Body
+
+    body = Body.from_file(path, unit)
+    if center:
+        T = np.eye(4)
+        T[:3, 3] = -body.mesh.bounds.mean(axis=0)
+        if np.abs(T[:3, 3]).max() > 1e-9:
+            body = Body.from_file(path, unit, T_body_mesh=T @ body.T_body_mesh)
+    return body
+
+
+def _add_render_sequence(sub):
+    p = sub.add_parser("render-sequence", help="render RBOT-style sequences with ground truth (pyrender/OSMesa)")
+    p.add_argument("root", help="output folder (RBOT layout)")
+    p.add_argument("--mesh", action="append", default=None,
+                   help="mesh file to render (repeatable; default: the bundled meshes)")
+    p.add_argument("--unit", default="m", help="unit of the --mesh files (mm, cm, m or metres per unit)")
+    p.add_argument("--no-center", action="store_true", help="keep the mesh origin (default: bounding-box middle)")
+    p.add_argument("--occluder", default=str(BUNDLED / "lbracket.obj"), help="occluder mesh (metres)")
+    p.add_argument("--frames", type=int, default=1001, help="frames per sequence, including frame 0")
+    p.add_argument("--frame-step", type=int, default=1, help="keep every k-th pose of the trajectory (k x the motion)")
+    p.add_argument("--variants", nargs="+", default=None, help="subset of a_regular b_dynamiclight c_noisy d_occlusion")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--procedural-background", action="store_true", help="no photographs")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_render_sequence)
+
+
+def _cmd_render_sequence(args) -> int:
+    from .dataset import VARIANTS
+    from .errors import InputError
+    from .sequence import SequenceSpec, motion_statistics, write_sequence
+
+    variants = tuple(args.variants or VARIANTS)
+    bad = [v for v in variants if v not in VARIANTS]
+    if bad:
+        raise InputError(f"unknown variants {bad}; use {list(VARIANTS)}")
+    if args.frames < 2 or args.frame_step < 1:
+        raise InputError("--frames must be >= 2 and --frame-step >= 1")
+    paths = args.mesh or [str(p) for p in sorted(BUNDLED.glob("*.obj"))]
+    unit = args.unit if args.mesh else "m"
+    bodies = {}
+    for path in paths:
+        b = _centred_body(path, unit, not args.no_center)
+        bodies[b.name] = b
+    occluder = _centred_body(args.occluder, "m", True)
+    spec = SequenceSpec(n_frames=args.frames, frame_step=args.frame_step, seed=args.seed, variants=variants,
+                        photo_background=not args.procedural_background)
+    t0 = time.perf_counter()
+    root = write_sequence(args.root, bodies, occluder, spec, progress=not args.quiet)
+    from .dataset import read_poses
+
+    st = motion_statistics(read_poses(Path(root) / "poses_first.txt"), max(b.diameter for b in bodies.values()))
+    print(f"{root}: {len(bodies)} objects x {len(variants)} variants x {args.frames} frames in "
+          f"{time.perf_counter() - t0:.0f} s; motion per frame {st['translation_mm']['mean']:.1f} mm / "
+          f"{st['rotation_deg']['mean']:.1f} deg, depth {st['depth_m'][0]:.2f}-{st['depth_m'][1]:.2f} m, "
+          f"border crossing {100 * st['border_fraction']:.1f} % of frames")
+    return 0
+
+
+def make_tracker_factory(preset: str, progress: bool = False):
+    """factory(dataset, object, variant) -> tracker for rbot.evaluation (templates cached on disk)."""
+    from .body import Body
+    from .evaluation import MODELED, StaticTracker
+    from .templates import TemplateConfig, default_cache_path, load_or_generate
+    from .tracker import PRESETS, MultiTracker, Tracker
+
+    cache = {}
+
+    def templates_of(path, name):
+        if path not in cache:
+            b = Body.from_file(path, "mm", name=name)
+            cfg = TemplateConfig()
+            cache[path] = (b, load_or_generate(b, cfg, default_cache_path(b, cfg), progress=progress))
+        return cache[path]
+
+    def factory(ds, obj, variant):
+        if preset == "static":
+            return StaticTracker()
+        cfg = PRESETS[preset]()
+        body, t = templates_of(ds.mesh_path(obj), obj)
+        if variant == MODELED:
+            body2, t2 = templates_of(ds.occluder_mesh_path(), "occluder")
+            return MultiTracker([body, body2], [t, t2], ds.camera, cfg)
+        return Tracker(t, ds.camera, cfg)
+
+    return factory
+
+
+def _add_evaluate(sub):
+    p = sub.add_parser("evaluate", help="score a tracker on a dataset in the RBOT layout (RBOT protocol)")
+    p.add_argument("root", help="dataset root (RBOT layout)")
+    p.add_argument("--objects", nargs="+", default=None)
+    p.add_argument("--variants", nargs="+", default=None,
+                   help="a_regular b_dynamiclight c_noisy d_occlusion d_occlusion_modeled (default: all)")
+    p.add_argument("--frame-step", type=int, default=1)
+    p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg", "static"])
+    p.add_argument("--out", default=None, help="report folder (default ROOT/results-PRESET-stepK)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_evaluate(args) -> int:
+    from .dataset import VARIANTS
+    from .evaluation import MODELED, evaluate, markdown_table
+
+    variants = args.variants or list(VARIANTS) + [MODELED]
+    bad = [v for v in variants if v not in list(VARIANTS) + [MODELED]]
+    if bad:
+        from .errors import InputError
+
+        raise InputError(f"unknown variants {bad}")
+    out = args.out or str(Path(args.root) / f"results-{args.preset}-step{args.frame_step}")
+    res = evaluate(make_tracker_factory(args.preset, progress=not args.quiet), args.root, args.objects, variants,
+                   args.frame_step, out_dir=out, progress=not args.quiet, label=f"{args.preset}, step {args.frame_step}")
+    print(markdown_table(res))
+    import numpy as np
+
+    ms = np.concatenate([r.per_frame["ms"] for r in res if r.variant != MODELED] or [[0.0]])
+    print(f"time per frame (one body): median {np.median(ms):.2f} ms, p95 {np.percentile(ms, 95):.2f} ms; report in {out}")
+    return 0
+
+
+def _add_demo(sub):
+    p = sub.add_parser("demo", help="render a short sequence of a bundled mesh, track it, write an overlay")
+    p.add_argument("--mesh", default=str(BUNDLED / "drill.obj"))
+    p.add_argument("--frames", type=int, default=150)
+    p.add_argument("--out", default="demo_out")
+    p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg"])
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_demo(args) -> int:
+    import numpy as np
+
+    from .dataset import RbotDataset
+    from .evaluation import run_sequence
+    from .overlay import VideoWriter, confidence_color, draw_contour, image_strip, label
+    from .sequence import SequenceSpec, write_sequence
+
+    out = Path(args.out)
+    body = _centred_body(args.mesh, "m", True)
+    occluder = _centred_body(BUNDLED / "lbracket.obj", "m", True)
+    print(f"[demo] rendering {args.frames} frames of {body.name} (RBOT-style motion) into {out / 'sequence'}")
+    write_sequence(out / "sequence", {body.name: body}, occluder,
+                   SequenceSpec(n_frames=args.frames, variants=("a_regular",)), progress=True)
+    ds = RbotDataset(out / "sequence")
+    factory = make_tracker_factory(args.preset, progress=True)
+    print("[demo] templates (cached after the first run) and tracking")
+    tracker = factory(ds, body.name, "a_regular")
+    recorder = _Recorder(tracker)
+    r = run_sequence(recorder, ds, body.name, "a_regular")
+    print(f"[demo] {body.name}: success {100 * r.success_5:.1f} % (5 cm / 5 deg), {r.resets} resets, "
+          f"{r.ms_median:.2f} ms/frame median ({r.ms_p95:.2f} p95), mean error "
+          f"{r.mean_translation_error_mm:.1f} mm / {r.mean_rotation_error_deg:.2f} deg")
+    video = VideoWriter(out / "overlay.mp4", ds.camera.width, ds.camera.height, fps=15)
+    picks = set(np.linspace(1, len(recorder.results), 8).astype(int).tolist())
+    strip = []
+    for k, (i, res) in enumerate(zip(r.per_frame["frame"], recorder.results), 1):
+        img = draw_contour(ds.frame(body.name, "a_regular", i), tracker.templates, res.T_camera_body, ds.camera,
+                           confidence_color(res.confidence))
+        img = label(img, f"frame {i}  conf {res.confidence:.2f}")
+        video.write(img)
+        if k in picks:
+            strip.append(img)
+    video.close()
+    from .dataset import write_frame
+
+    write_frame(out / "overlay_strip.png", image_strip(strip, columns=4))
+    print(f"[demo] overlay: {out / 'overlay.mp4'} and {out / 'overlay_strip.png'}")
+    return 0
+
+
+class _Recorder:
+    """Wraps a tracker to keep its TrackResults (for drawing the overlay after the run)."""
+
+    def __init__(self, tracker):
+        self.tracker = tracker
+        self.results = []
+
+    def reset(self, frame=None, T_camera_body=None):
+        self.tracker.reset(frame, T_camera_body)
+
+    def track(self, frame, T_camera_body):
+        res = self.tracker.track(frame, T_camera_body)
+        self.results.append(res)
+        return res
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rbot", description="Sparse region-based 6-DoF object tracking on a CPU.")
     parser.add_argument("--version", action="version", version=f"rbot {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _add_precompute(sub)
-    for name in ("render_sequence", "evaluate", "demo", "track"):
-        try:
-            mod = __import__(f"rbot.cli_{name}", fromlist=["add_parser"])
-        except ImportError:
-            continue
-        mod.add_parser(sub)
+    _add_render_sequence(sub)
+    _add_evaluate(sub)
+    _add_demo(sub)
     return parser
 
 

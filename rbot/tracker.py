@@ -252,17 +252,27 @@ class Tracker:
         """Refine T_camera_body (4x4, the pose predicted for this frame) on `frame` ((H, W, 3) uint8 RGB)."""
         check_frame(frame, self.intrinsics)
         T0 = check_pose(T_camera_body)
+        early = self._begin(frame, T0)
+        if early is not None:
+            return early
+        T, n_iter = T0, 0
+        for i in range(self.config.n_corr_iterations):
+            T, n = self._correspondence_iteration(frame, T, i)
+            n_iter += n
+        return self._finish(frame, T0, T, n_iter)
+
+    def _begin(self, frame, T0):
+        """Initialise the colour model if needed; a TrackResult if tracking cannot start."""
         if T0[2, 3] <= 0:
             return TrackResult(T0, 0, 0.0, True, 0)
         if not self.histograms.initialized:
             self._update_histograms(frame, _Projection(self.templates, T0, self.config.n_lines, self.intrinsics))
             if not self.histograms.initialized:
                 return TrackResult(T0, 0, 0.0, True, 0)
-        T = T0
-        n_iter = 0
-        for i in range(self.config.n_corr_iterations):
-            T, n = self._correspondence_iteration(frame, T, i)
-            n_iter += n
+        return None
+
+    def _finish(self, frame, T0, T, n_iter) -> TrackResult:
+        """Confidence and line count at the final pose, then the once-per-frame histogram update."""
         proj = _Projection(self.templates, T, self.config.n_lines, self.intrinsics)
         lines = self._lines(frame, T, 1, proj)
         n_valid = 0 if lines is None else len(lines)
@@ -382,6 +392,87 @@ class Tracker:
         rate_f = cfg.learning_rate_f if first else 1.0
         rate_b = cfg.learning_rate_b if first else 1.0
         return self.histograms.update(out[0], out[1], rate_f, rate_b)
+
+
+class MultiTracker:
+    """Tracks several bodies in the same frames. Each body keeps its own colour model; a line of
+    one body is dropped when its centre (or a point occlusion_dilation_px away, 5-point cross) is
+    covered by another body nearer the camera, found by ray casting the other bodies' meshes at
+    their current poses (embree; no rendering)."""
+
+    def __init__(self, bodies, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig()):
+        if len(bodies) != len(templates) or not bodies:
+            raise InputError(f"MultiTracker needs one templates object per body, got {len(bodies)} bodies and "
+                             f"{len(templates)} templates")
+        configs = list(config) if isinstance(config, (list, tuple)) else [config] * len(bodies)
+        self.bodies = list(bodies)
+        self.trackers = [Tracker(t, intrinsics, c) for t, c in zip(templates, configs)]
+        for b, t in zip(self.bodies, templates):
+            if b.mesh_hash != t.mesh_hash:
+                raise InputError(f"templates of {t.body_name!r} were made for another mesh than body {b.name!r}")
+        self.intrinsics = intrinsics
+        self._poses = [None] * len(bodies)
+        self._rays = [b.merged_mesh().ray for b in self.bodies]
+
+    @property
+    def n_bodies(self) -> int:
+        return len(self.trackers)
+
+    def reset(self, frame=None, poses=None, which=None):
+        """Reset every body's colour model (or only body `which`), re-initialising from frame and poses."""
+        idx = range(self.n_bodies) if which is None else [which]
+        for k in idx:
+            self.trackers[k].reset(frame, None if poses is None else poses[k])
+
+    def _occlusion_for(self, b):
+        cam = self.intrinsics
+        r = self.trackers[b].config.occlusion_dilation_px
+        offsets = np.array([[0.0, 0.0], [r, 0.0], [-r, 0.0], [0.0, r], [0.0, -r]])
+
+        def keep(center, Xc):
+            m = len(center)
+            uv = (center[:, None, :] + offsets[None]).reshape(-1, 2)
+            d = np.column_stack([(uv[:, 0] - cam.cx) / cam.fx, (uv[:, 1] - cam.cy) / cam.fy, np.ones(len(uv))])
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            own = np.repeat(np.linalg.norm(Xc, axis=1), len(offsets))
+            covered = np.zeros(len(uv), dtype=bool)
+            for o, T in enumerate(self._poses):
+                if o == b or T is None:
+                    continue
+                R, t = T[:3, :3], T[:3, 3]
+                origins = np.tile(-R.T @ t, (len(uv), 1))
+                locs, ray_idx, _ = self._rays[o].intersects_location(origins, d @ R, multiple_hits=False)
+                if len(ray_idx):
+                    dist = np.linalg.norm(locs - origins[ray_idx], axis=1)
+                    covered[ray_idx[dist < own[ray_idx]]] = True
+            return ~covered.reshape(m, len(offsets)).any(axis=1)
+
+        return keep
+
+    def track(self, frame, poses) -> list:
+        """Refine every body's pose; `poses` is a list of 4x4 T_camera_body, one per body."""
+        if len(poses) != self.n_bodies:
+            raise InputError(f"expected {self.n_bodies} poses, got {len(poses)}")
+        check_frame(frame, self.intrinsics)
+        T0 = [check_pose(T, f"poses[{k}]") for k, T in enumerate(poses)]
+        self._poses = list(T0)
+        results = [tr._begin(frame, T) for tr, T in zip(self.trackers, T0)]
+        active = [k for k in range(self.n_bodies) if results[k] is None]
+        for k, tr in enumerate(self.trackers):
+            tr.occlusion = self._occlusion_for(k)
+        n_iter = [0] * self.n_bodies
+        try:
+            for i in range(max(self.trackers[k].config.n_corr_iterations for k in active) if active else 0):
+                for k in active:
+                    if i < self.trackers[k].config.n_corr_iterations:
+                        self._poses[k], n = self.trackers[k]._correspondence_iteration(frame, self._poses[k], i)
+                        n_iter[k] += n
+            for k in active:
+                results[k] = self.trackers[k]._finish(frame, T0[k], self._poses[k], n_iter[k])
+        finally:
+            for tr in self.trackers:
+                tr.occlusion = None
+        return results
 
 
 def track(frame, T_camera_body, mesh=None, intrinsics: Intrinsics | None = None, unit_in_metres=1.0,
