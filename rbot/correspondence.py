@@ -85,10 +85,10 @@ def segment_probabilities(pf_pixels: np.ndarray, scale: int, n_segments: int) ->
 
 def distributions(seg_f: np.ndarray, h_f: np.ndarray, distribution_length: int):
     """Log distribution (M, D) of the contour position d = 0..D-1 (between segments d + L_f/2 - 1
-    and d + L_f/2), by sliding the step template h_f over the segment probabilities."""
-    Lf = len(h_f)
+    and d + L_f/2), by sliding the step template h_f over the segment probabilities:
+    log p(d) = sum_i log(P_f(seg_{d+i}) h_f(x_i) + P_b(seg_{d+i}) h_b(x_i)) + const."""
     logp = np.zeros((len(seg_f), distribution_length))
-    for i in range(Lf):
+    for i in range(len(h_f)):
         pf = seg_f[:, i:i + distribution_length]
         logp += np.log(pf * h_f[i] + (1.0 - pf) * (1.0 - h_f[i]))
     logp -= logp.max(axis=1, keepdims=True)

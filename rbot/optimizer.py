@@ -26,7 +26,9 @@ def residuals_and_jacobian(lines, T_camera_body: np.ndarray, fx: float, fy: floa
     a_c[:, 2] = -k * (nu * fx * x + nv * fy * y) * iz * iz
     a_b = a_c @ R
     J = np.empty((len(Xb), 6))
-    J[:, :3] = np.cross(Xb, a_b)
+    J[:, 0] = Xb[:, 1] * a_b[:, 2] - Xb[:, 2] * a_b[:, 1]  # X_b x a_b
+    J[:, 1] = Xb[:, 2] * a_b[:, 0] - Xb[:, 0] * a_b[:, 2]
+    J[:, 2] = Xb[:, 0] * a_b[:, 1] - Xb[:, 1] * a_b[:, 0]
     J[:, 3:] = a_b
     return delta, J
 

@@ -104,6 +104,13 @@ class Templates:
     bg_distances: np.ndarray
     generation_seconds: float = 0.0
 
+    def __post_init__(self):
+        # float64 copies for the tracker's hot path (the file stores float32)
+        object.__setattr__(self, "centers64", np.ascontiguousarray(self.centers, dtype=np.float64))
+        object.__setattr__(self, "normals64", np.ascontiguousarray(self.normals, dtype=np.float64))
+        object.__setattr__(self, "fg_distances64", np.ascontiguousarray(self.fg_distances, dtype=np.float64))
+        object.__setattr__(self, "bg_distances64", np.ascontiguousarray(self.bg_distances, dtype=np.float64))
+
     @property
     def n_views(self) -> int:
         return int(self.orientations.shape[0])

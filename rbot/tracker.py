@@ -176,19 +176,19 @@ class _Projection:
     def __init__(self, templates, T, n_lines, cam: Intrinsics):
         self.view = templates.closest_view(T)
         R, t = T[:3, :3], T[:3, 3]
-        self.points = templates.centers[self.view, :n_lines].astype(np.float64)
+        self.points = templates.centers64[self.view, :n_lines]
         self.Xc = self.points @ R.T + t
         self.z = self.Xc[:, 2]
         ok = self.z > 1e-3
         z = np.where(ok, self.z, 1.0)
         self.center = np.column_stack([cam.fx * self.Xc[:, 0] / z + cam.cx, cam.fy * self.Xc[:, 1] / z + cam.cy])
-        n = templates.normals[self.view, :n_lines].astype(np.float64) @ R.T
+        n = templates.normals64[self.view, :n_lines] @ R.T
         n2 = n[:, :2]
         norm = np.sqrt((n2 * n2).sum(axis=1))
         ok &= norm > 1e-6
         self.normal = n2 / np.where(norm > 1e-6, norm, 1.0)[:, None]
-        self.d_f = templates.fg_distances[self.view, :n_lines].astype(np.float64)
-        self.d_b = templates.bg_distances[self.view, :n_lines].astype(np.float64)
+        self.d_f = templates.fg_distances64[self.view, :n_lines]
+        self.d_b = templates.bg_distances64[self.view, :n_lines]
         self.ok = ok
 
 
@@ -273,6 +273,8 @@ class Tracker:
 
     def _finish(self, frame, T0, T, n_iter) -> TrackResult:
         """Confidence and line count at the final pose, then the once-per-frame histogram update."""
+        T = T.copy()
+        T[:3, :3] = orthonormalize(T[:3, :3])  # remove round-off drift of the 14 updates
         proj = _Projection(self.templates, T, self.config.n_lines, self.intrinsics)
         lines = self._lines(frame, T, 1, proj)
         n_valid = 0 if lines is None else len(lines)
@@ -316,8 +318,6 @@ class Tracker:
                 continue
             T = T_new
             n += 1
-        T = T.copy()
-        T[:3, :3] = orthonormalize(T[:3, :3])
         return T, n
 
     def _lines(self, frame, T, scale, proj=None):

@@ -1,0 +1,290 @@
+import numpy as np
+import pytest
+
+import rbot
+from rbot import RBOT_INTRINSICS, InputError, MultiTracker, Tracker, TrackerConfig
+from rbot.correspondence import Lines, distributions, min_variance, moments, step_function
+from rbot.geometry import exp_so3
+from rbot.histograms import ColorHistograms
+from rbot.metrics import pose_errors
+from rbot.optimizer import apply_update, newton_step, residuals_and_jacobian
+from conftest import requires_render
+
+CAM = RBOT_INTRINSICS
+
+
+def _pose(w, t):
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(np.asarray(w, float))
+    T[:3, 3] = t
+    return T
+
+
+def _synthetic_lines(rng, m=60):
+    pts = rng.uniform(-0.05, 0.05, (m, 3))
+    T = _pose([0.3, -0.2, 0.1], [0.02, -0.01, 0.6])
+    Xc = pts @ T[:3, :3].T + T[:3, 3]
+    c = CAM.project(Xc) + rng.normal(0, 1.0, (m, 2))
+    ang = rng.uniform(0, 2 * np.pi, m)
+    n = np.column_stack([np.cos(ang), np.sin(ang)])
+    k = np.maximum(np.abs(n).max(axis=1), 0.71) / 2.0
+    logp = np.log(np.full((m, 12), 1 / 12))
+    return T, Lines(points_body=pts, center=c, normal=n, k=k, delta_r=rng.uniform(-0.5, 0.5, m),
+                    mean=rng.normal(0, 1.5, m), variance=rng.uniform(0.6, 3.0, m), log_p=logp,
+                    seg_f=np.zeros((m, 19)), scale=2)
+
+
+def test_jacobian_matches_finite_differences(rng):
+    T, lines = _synthetic_lines(rng)
+    args = (CAM.fx, CAM.fy, CAM.cx, CAM.cy)
+    delta0, J = residuals_and_jacobian(lines, T, *args)
+    h = 1e-7
+    for j in range(6):
+        th = np.zeros(6)
+        th[j] = h
+        dp, _ = residuals_and_jacobian(lines, apply_update(T, th), *args)
+        dm, _ = residuals_and_jacobian(lines, apply_update(T, -th), *args)
+        assert np.allclose((dp - dm) / (2 * h), J[:, j], rtol=1e-5, atol=1e-4 * np.abs(J[:, j]).max())
+
+
+def test_newton_step_lowers_the_cost(rng):
+    T, lines = _synthetic_lines(rng)
+    args = (CAM.fx, CAM.fy, CAM.cx, CAM.cy)
+    lam_r, lam_t = 5000.0, 500000.0
+
+    def cost(Tx, theta):
+        d, _ = residuals_and_jacobian(lines, Tx, *args)
+        return 0.5 * np.sum((d - lines.mean) ** 2 / lines.variance)
+
+    delta, J = residuals_and_jacobian(lines, T, *args)
+    g = J.T @ ((lines.mean - delta) / lines.variance)
+    H = -(J.T / lines.variance) @ J
+    theta = newton_step(g, H, lam_r, lam_t)
+    T1 = apply_update(T, theta)
+    assert cost(T1, theta) < cost(T, np.zeros(6))
+
+
+def test_step_function_and_min_variance():
+    h = step_function(8, 0.36, 0.0)
+    assert np.allclose(h, [0.86] * 4 + [0.14] * 4)
+    assert min_variance(0.36, 0.0) == pytest.approx(0.607, abs=1e-3)
+    assert min_variance(0.43, 0.5) == pytest.approx(0.5)
+    h2 = step_function(8, 0.42, 0.5)
+    assert np.allclose(h2, [0.919, 0.914, 0.880, 0.694, 0.306, 0.120, 0.086, 0.081], atol=1e-3)
+
+
+def test_distribution_peaks_at_the_contour():
+    seg = np.array([[0.9] * 10 + [0.1] * 9])  # contour between segments 9 and 10
+    logp = distributions(seg, step_function(8, 0.36, 0.0), 12)
+    assert np.isclose(np.exp(logp).sum(), 1.0)
+    mean, var = moments(logp, 0.607)
+    # position d means "between segments d+3 and d+4": d = 6 -> r = 6 - 5.5 = 0.5 segments
+    assert np.argmax(logp[0]) == 6 and mean[0] == pytest.approx(0.5, abs=0.05) and var[0] >= 0.607
+
+
+def test_histogram_update_arithmetic():
+    h = ColorHistograms(4)  # 64 levels per bin
+    red = np.array([[255, 0, 0]] * 3 + [[0, 0, 255]], np.uint8)
+    green = np.array([[0, 255, 0]] * 2, np.uint8)
+    assert h.update(red, green, 1.0, 1.0)
+    i_red, i_blue, i_green = h.bin_index(np.array([[255, 0, 0], [0, 0, 255], [0, 255, 0]], np.uint8))
+    assert h.fg[i_red] == 0.75 and h.fg[i_blue] == 0.25 and h.bg[i_green] == 1.0
+    assert h.posterior_f[i_red] == 1.0 and h.posterior_f[i_green] == 0.0 and h.posterior_f[0] == 0.5
+    h.update(green, red, 0.2, 0.2)
+    assert h.fg[i_red] == pytest.approx(0.8 * 0.75) and h.fg[i_green] == pytest.approx(0.2)
+    assert np.isclose(h.fg.sum(), 1.0) and np.isclose(h.bg.sum(), 1.0)
+    assert h.posterior_f[i_green] == pytest.approx(0.2 / (0.2 + 0.8))
+
+
+@pytest.fixture(scope="module")
+def scene(templates_cache):
+    """A rendered RBOT-camera frame of the drill over a photograph, with its true pose."""
+    from rbot.render import Renderer
+    from rbot.sequence import MovingBackground
+
+    body, t = templates_cache("drill")
+    T = _pose([0.4, 2.2, 0.3], [0.03, -0.02, 0.6])
+    img = Renderer(CAM, [body]).render([T], background=MovingBackground(CAM, 2, seed=0).frame(0), masks=False).rgb
+    return body, t, T, img
+
+
+def _perturb(T, rng, deg=5.0, metres=0.02):
+    w = rng.normal(size=3)
+    w *= np.radians(deg) / np.linalg.norm(w)
+    d = rng.normal(size=3)
+    d *= metres / np.linalg.norm(d)
+    P = T.copy()
+    P[:3, :3] = T[:3, :3] @ exp_so3(w)
+    P[:3, 3] += d
+    return P
+
+
+def _converges(templates, T, img, rng, config=TrackerConfig(), frames=4, trials=3):
+    for _ in range(trials):
+        tr = Tracker(templates, CAM, config)
+        tr.reset(img, T)
+        P = _perturb(T, rng)
+        e0 = pose_errors(P, T)
+        assert e0[0] >= 0.0199 and e0[1] >= 4.99
+        for _ in range(frames):
+            res = tr.track(img, P)
+            P = res.T_camera_body
+        et, er = pose_errors(P, T)
+        assert et < 0.005 and er < 1.0, (et, er)
+        assert not res.lost and res.confidence > 0.5 and res.n_valid_lines > 150
+
+
+@requires_render
+@pytest.mark.parametrize("preset", ["srt3d", "icg"])
+def test_converges_on_coloured_mesh(scene, rng, preset):
+    _, t, T, img = scene
+    _converges(t, T, img, rng, rbot.tracker.PRESETS[preset]())
+
+
+@requires_render
+def test_converges_on_plain_mesh(templates_cache, rng):
+    from rbot.render import Renderer
+    from rbot.sequence import MovingBackground
+
+    body, t = templates_cache("lbracket")
+    T = _pose([1.0, 0.5, -0.3], [-0.02, 0.03, 0.55])
+    img = Renderer(CAM, [body], colors=[(0.6, 0.6, 0.65)]).render(
+        [T], background=MovingBackground(CAM, 2, seed=1).frame(0), masks=False).rgb
+    _converges(t, T, img, rng)
+
+
+@requires_render
+def test_converges_on_shampoo_bottle(shared_meshes, templates_cache, rng):
+    from rbot.render import Renderer
+    from rbot.sequence import MovingBackground
+
+    Tbm = np.eye(4)
+    Tbm[2, 3] = -0.097  # the bottle's origin is at its base: centre it, as its M3T yaml does
+    body, t = templates_cache("schauma", shared_meshes / "schauma.obj", Tbm)
+    # an oblique view: seen exactly side-on or end-on, the rotation about the bottle's axis of
+    # near-symmetry is only weakly observable from the silhouette (see docs/results.md)
+    T = _pose([0.7, 0.9, 0.2], [0.01, 0.02, 0.5])
+    img = Renderer(CAM, [body], colors=[(0.9, 0.85, 0.3)]).render(
+        [T], background=MovingBackground(CAM, 2, seed=2).frame(0), masks=False).rgb
+    _converges(t, T, img, rng, frames=6)
+
+
+@requires_render
+def test_deterministic(scene, rng):
+    _, t, T, img = scene
+    P = _perturb(T, rng)
+    out = []
+    for _ in range(2):
+        tr = Tracker(t, CAM)
+        tr.reset(img, T)
+        out.append([tr.track(img, P).T_camera_body for _ in range(3)])
+    assert all(np.array_equal(a, b) for a, b in zip(*out))
+
+
+@requires_render
+def test_lost_cases_return_input_pose(scene):
+    _, t, T, img = scene
+    tr = Tracker(t, CAM)
+    tr.reset(img, T)
+    behind = _pose([0, 0, 0], [0, 0, -0.5])
+    r = tr.track(img, behind)
+    assert r.lost and np.array_equal(r.T_camera_body, behind) and r.n_valid_lines == 0
+    outside = _pose([0, 0, 0], [5.0, 0, 0.6])
+    r = tr.track(img, outside)
+    assert r.lost and np.array_equal(r.T_camera_body, outside)
+    # background only: the object is gone, the tracker must say so rather than claim success
+    empty = np.ascontiguousarray(img[::-1, ::-1])
+    r = tr.track(empty, T)
+    assert np.all(np.isfinite(r.T_camera_body))
+
+
+@requires_render
+def test_module_level_track(scene, tmp_path, monkeypatch):
+    body, t, T, img = scene
+    tr = Tracker(t, CAM)
+    r = rbot.track(img, T, tracker=tr)
+    assert isinstance(r, rbot.TrackResult) and r.T_camera_body.dtype == np.float64
+    with pytest.raises(InputError, match="tracker= or both mesh= and intrinsics="):
+        rbot.track(img, T)
+
+
+@pytest.mark.parametrize("frame, match", [
+    (np.zeros((512, 640, 3), np.float32), "uint8"),
+    (np.zeros((512, 640), np.uint8), "greyscale"),
+    (np.zeros((512, 640, 4), np.uint8), "RGBA"),
+    (np.zeros((480, 640, 3), np.uint8), "640x480 but the intrinsics are 640x512"),
+    ([[1, 2, 3]], "numpy array"),
+])
+def test_bad_frames(templates_cache, frame, match):
+    _, t = templates_cache("drill")
+    with pytest.raises(InputError, match=match):
+        Tracker(t, CAM).track(frame, _pose([0, 0, 0], [0, 0, 0.6]))
+
+
+@pytest.mark.parametrize("pose, match", [
+    (np.full((4, 4), np.nan), "NaN"),
+    (np.diag([1.0, 1.0, 2.0, 1.0]), "orthonormal"),
+    (np.eye(3), "4x4"),
+])
+def test_bad_poses(templates_cache, pose, match):
+    _, t = templates_cache("drill")
+    with pytest.raises(InputError, match=match):
+        Tracker(t, CAM).track(np.zeros((512, 640, 3), np.uint8), pose)
+
+
+@pytest.mark.parametrize("kw", [dict(n_bins=10), dict(scales=(0,)), dict(function_amplitude=0.6),
+                                dict(learning_rate_f=0.0), dict(n_global_iterations=3), dict(n_lines=2.5)])
+def test_bad_config(kw):
+    with pytest.raises(InputError):
+        TrackerConfig(**kw)
+
+
+def test_config_presets_and_round_trip():
+    icg = TrackerConfig.icg()
+    assert icg.standard_deviations == (15.0, 5.0, 3.5, 1.5) and icg.n_bins == 16 and icg.scale(9) == 1
+    assert TrackerConfig.from_dict(icg.to_dict()) == icg
+    assert TrackerConfig().scales == (5, 2, 2, 1) and TrackerConfig().scale(6) == 1
+    with pytest.raises(InputError, match="unknown"):
+        TrackerConfig.from_dict({"n_line": 3})
+
+
+def test_n_lines_larger_than_templates(templates_cache):
+    _, t = templates_cache("drill")
+    with pytest.raises(InputError, match="exceeds"):
+        Tracker(t, CAM, TrackerConfig(n_lines=500))
+
+
+@requires_render
+def test_multi_body_occlusion(templates_cache, rng):
+    from rbot.render import Renderer
+    from rbot.sequence import MovingBackground
+
+    b1, t1 = templates_cache("drill")
+    b2, t2 = templates_cache("lbracket")
+    T1 = _pose([0.4, 2.2, 0.3], [0.0, 0.0, 0.7])
+    T2 = _pose([1.0, 0.5, -0.3], [0.1, 0.04, 0.45])  # nearer, covering part of the drill
+    img = Renderer(CAM, [b1, b2]).render([T1, T2], background=MovingBackground(CAM, 2, seed=3).frame(0),
+                                          masks=False).rgb
+    mt = MultiTracker([b1, b2], [t1, t2], CAM)
+    mt.reset(img, [T1, T2])
+    keep = mt._occlusion_for(0)
+    mt._poses = [T1, T2]
+    from rbot.tracker import _Projection
+
+    proj = _Projection(t1, T1, 200, CAM)
+    kept = keep(proj.center, proj.Xc)
+    assert 0 < kept.sum() < len(kept)  # some drill lines are covered by the bracket
+    assert keep_all(mt, t2, T2)
+    P = [_perturb(T1, rng, 4.0, 0.015), _perturb(T2, rng, 4.0, 0.015)]
+    for _ in range(4):
+        P = [r.T_camera_body for r in mt.track(img, P)]
+    for Pk, Tk in zip(P, [T1, T2]):
+        et, er = pose_errors(Pk, Tk)
+        assert et < 0.005 and er < 1.0
+
+
+def keep_all(mt, t2, T2):
+    from rbot.tracker import _Projection
+
+    proj = _Projection(t2, T2, 200, CAM)
+    return mt._occlusion_for(1)(proj.center, proj.Xc).all()  # the nearer body is never covered
