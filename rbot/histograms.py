@@ -37,13 +37,19 @@ class ColorHistograms:
         Rates of 1 replace the histograms (initialisation). A side with no pixel is left as is;
         returns False if either side had none."""
         size = self.n_bins**3
+        return self.update_counts(np.bincount(self.bin_index(fg_pixels), minlength=size).astype(np.float64),
+                                  np.bincount(self.bin_index(bg_pixels), minlength=size).astype(np.float64),
+                                  rate_f, rate_b)
+
+    def update_counts(self, fg_counts: np.ndarray, bg_counts: np.ndarray, rate_f: float, rate_b: float) -> bool:
+        """The same update from raw per-bin counts (n_bins**3,) of this frame."""
         ok = True
-        for pixels, name, rate in ((fg_pixels, "fg", rate_f), (bg_pixels, "bg", rate_b)):
-            if len(pixels) == 0:
+        for counts, name, rate in ((fg_counts, "fg", rate_f), (bg_counts, "bg", rate_b)):
+            total = counts.sum()
+            if total == 0:
                 ok = False
                 continue
-            counts = np.bincount(self.bin_index(pixels), minlength=size).astype(np.float64)
-            counts /= counts.sum()
+            counts = counts / total
             h = getattr(self, name)
             if not self.initialized:
                 h[:] = counts

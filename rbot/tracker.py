@@ -199,7 +199,10 @@ class Tracker:
     State: only the colour histograms, initialised from the first frame (or by reset(frame, pose)).
     """
 
-    def __init__(self, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig()):
+    def __init__(self, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig(),
+                 backend: str = "auto"):
+        """backend: 'numba' (compiled hot loops), 'numpy' (pure numpy), or 'auto' (numba if installed)."""
+        self.backend = _resolve_backend(backend)
         if not isinstance(config, TrackerConfig):
             raise InputError(f"config must be a TrackerConfig, got {type(config).__name__}")
         if not isinstance(intrinsics, Intrinsics):
@@ -297,6 +300,15 @@ class Tracker:
             weight = self._var_min / (lines.k**2 * sd * sd)
         else:
             weight = np.ones(len(lines))
+        if self.backend == "numba":
+            from . import _kernels
+
+            idx = np.arange(len(lines))
+            return _kernels.newton_updates(
+                T, lines.points_body, idx, lines.center, lines.normal, lines.k, lines.delta_r, lines.mean,
+                lines.variance, lines.log_p, len(lines), weight, cam.fx, cam.fy, cam.cx, cam.cy,
+                cfg.n_update_iterations, cfg.n_global_iterations, cfg.learning_rate, cfg.tikhonov_rotation,
+                cfg.tikhonov_translation, cfg.min_valid_lines)
         n = 0
         for j in range(cfg.n_update_iterations):
             delta, J = residuals_and_jacobian(lines, T, cam.fx, cam.fy, cam.cx, cam.cy)
@@ -324,6 +336,10 @@ class Tracker:
         """Valid correspondence lines at pose T and the given scale, or None."""
         cfg = self.config
         cam = self.intrinsics
+        if self.backend == "numba" and proj is None and self.occlusion is None:
+            view = self.templates.closest_view(T)
+            keep = self._all_true(cfg.n_lines)
+            return self._lines_numba(frame, T, scale, view, keep)
         if proj is None:
             proj = _Projection(self.templates, T, cfg.n_lines, cam)
         ok = proj.ok.copy()
@@ -336,6 +352,8 @@ class Tracker:
         if self.occlusion is not None and ok.any():
             sel = np.flatnonzero(ok)
             ok[sel] &= self.occlusion(c[sel], proj.Xc[sel])
+        if self.backend == "numba":
+            return self._lines_numba(frame, T, scale, proj.view, ok)
         sel = np.flatnonzero(ok)
         if len(sel) == 0:
             return None
@@ -354,6 +372,42 @@ class Tracker:
         mean, var = moments(logp, self._var_min)
         return Lines(points_body=proj.points[sel], center=c[sel], normal=proj.normal[sel], k=k, delta_r=delta_r,
                      mean=mean, variance=var, log_p=logp, seg_f=seg_f, scale=scale)
+
+    def _all_true(self, n):
+        if getattr(self, "_true", None) is None or len(self._true) != n:
+            self._true = np.ones(n, dtype=bool)
+        return self._true
+
+    def _lines_numba(self, frame, T, scale, view, keep):
+        """The same lines as the numpy path of _lines, from the compiled kernel (keep: (n_lines,) bool
+        of lines allowed before the kernel's own checks)."""
+        from . import _kernels
+
+        cfg = self.config
+        cam = self.intrinsics
+        M = cfg.n_lines
+        t = self.templates
+        points = t.centers64[view, :M]
+        D, nseg = cfg.distribution_length, cfg.n_segments
+        buf = self._buffers(M, D, nseg)
+        h = self.histograms
+        count = _kernels.build_lines(
+            frame, h.posterior_f, h.shift, h.n_bins, points, t.normals64[view, :M], t.fg_distances64[view, :M],
+            t.bg_distances64[view, :M], T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, scale, nseg,
+            self._h_f, D, self._var_min, cfg.min_continuous_distance, keep, *buf)
+        if count == 0:
+            return None
+        idx, c, n, k, dr, mean, var, logp, segf, _ = (b[:count] for b in buf)
+        return Lines(points_body=points[idx], center=c.copy(), normal=n.copy(), k=k.copy(), delta_r=dr.copy(),
+                     mean=mean.copy(), variance=var.copy(), log_p=logp.copy(), seg_f=segf.copy(), scale=scale)
+
+    def _buffers(self, M, D, nseg):
+        key = (M, D, nseg)
+        if getattr(self, "_buf_key", None) != key:
+            self._buf = (np.empty(M, np.int64), np.empty((M, 2)), np.empty((M, 2)), np.empty(M), np.empty(M),
+                         np.empty(M), np.empty(M), np.empty((M, D)), np.empty((M, nseg)), np.empty((M, 3)))
+            self._buf_key = key
+        return self._buf
 
     def _confidence(self, lines: Lines, T) -> float:
         """Mean over lines of (foreground probability of the 6 segments inside the contour minus
@@ -381,6 +435,22 @@ class Tracker:
         lu, lc = cfg.unconsidered_line_length, cfg.considered_line_length
         steps = np.arange(int(np.ceil(lc)))
         first = self.histograms.initialized
+        rate_f = cfg.learning_rate_f if first else 1.0
+        rate_b = cfg.learning_rate_b if first else 1.0
+        if self.backend == "numba":
+            from . import _kernels
+
+            h = self.histograms
+            counts = []
+            for d, sign in ((proj.d_f[ok], -1.0), (proj.d_b[ok], 1.0)):
+                cnt = np.zeros(h.n_bins**3)
+                _kernels.histogram_counts(frame, h.shift, h.n_bins, c, n, d * fpx, sign, lu, lc, cnt)
+                counts.append(cnt)
+            if _kernels.update_histograms(h.fg, h.bg, h.posterior_f, counts[0], counts[1], rate_f, rate_b,
+                                          not first):
+                h.initialized = True
+                return True
+            return False
         out = []
         for d, sign in ((proj.d_f[ok], -1.0), (proj.d_b[ok], 1.0)):
             count = np.floor(np.minimum(np.where(np.isfinite(d), d * fpx, np.inf) - 2 * lu, lc) + 0.5)
@@ -389,9 +459,25 @@ class Tracker:
             v = np.floor(pos[..., 1] + 0.5).astype(np.intp)
             m = (steps[None, :] < count[:, None]) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
             out.append(frame[v[m], u[m]])
-        rate_f = cfg.learning_rate_f if first else 1.0
-        rate_b = cfg.learning_rate_b if first else 1.0
         return self.histograms.update(out[0], out[1], rate_f, rate_b)
+
+
+def numba_available() -> bool:
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _resolve_backend(backend: str) -> str:
+    if backend == "auto":
+        return "numba" if numba_available() else "numpy"
+    if backend == "numba" and not numba_available():
+        raise InputError("backend='numba' needs the numba package (pip install numba); or use backend='numpy'")
+    if backend not in ("numba", "numpy"):
+        raise InputError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+    return backend
 
 
 class MultiTracker:

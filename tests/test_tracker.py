@@ -119,9 +119,9 @@ def _perturb(T, rng, deg=5.0, metres=0.02):
     return P
 
 
-def _converges(templates, T, img, rng, config=TrackerConfig(), frames=4, trials=3):
+def _converges(templates, T, img, rng, config=TrackerConfig(), frames=4, trials=3, backend="auto"):
     for _ in range(trials):
-        tr = Tracker(templates, CAM, config)
+        tr = Tracker(templates, CAM, config, backend=backend)
         tr.reset(img, T)
         P = _perturb(T, rng)
         e0 = pose_errors(P, T)
@@ -134,11 +134,39 @@ def _converges(templates, T, img, rng, config=TrackerConfig(), frames=4, trials=
         assert not res.lost and res.confidence > 0.5 and res.n_valid_lines > 150
 
 
+BACKENDS = ["numpy"] + (["numba"] if rbot.tracker.numba_available() else [])
+
+
 @requires_render
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("preset", ["srt3d", "icg"])
-def test_converges_on_coloured_mesh(scene, rng, preset):
+def test_converges_on_coloured_mesh(scene, rng, preset, backend):
     _, t, T, img = scene
-    _converges(t, T, img, rng, rbot.tracker.PRESETS[preset]())
+    _converges(t, T, img, rng, rbot.tracker.PRESETS[preset](), backend=backend)
+
+
+@requires_render
+@pytest.mark.skipif(len(BACKENDS) < 2, reason="numba is not installed")
+@pytest.mark.parametrize("preset", ["srt3d", "icg"])
+def test_numba_and_numpy_paths_agree(scene, rng, preset):
+    _, t, T, img = scene
+    cfg = rbot.tracker.PRESETS[preset]()
+    P0 = _perturb(T, rng)
+    out = {}
+    for backend in BACKENDS:
+        tr = Tracker(t, CAM, cfg, backend=backend)
+        tr.reset(img, T)
+        lines = tr._lines(img, P0, 5)
+        res = [tr.track(img, P0) for _ in range(3)]
+        out[backend] = (lines, res, tr.histograms.fg.copy())
+    (la, ra, ha), (lb, rb, hb) = out["numpy"], out["numba"]
+    assert len(la) == len(lb)
+    for f in ("center", "normal", "k", "delta_r", "mean", "variance", "log_p", "seg_f"):
+        assert np.allclose(getattr(la, f), getattr(lb, f), rtol=1e-9, atol=1e-9), f
+    for a, b in zip(ra, rb):
+        assert np.allclose(a.T_camera_body, b.T_camera_body, atol=1e-9)
+        assert a.n_valid_lines == b.n_valid_lines and abs(a.confidence - b.confidence) < 1e-9
+    assert np.allclose(ha, hb, atol=1e-12)
 
 
 @requires_render
@@ -170,12 +198,13 @@ def test_converges_on_shampoo_bottle(shared_meshes, templates_cache, rng):
 
 
 @requires_render
-def test_deterministic(scene, rng):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_deterministic(scene, rng, backend):
     _, t, T, img = scene
     P = _perturb(T, rng)
     out = []
     for _ in range(2):
-        tr = Tracker(t, CAM)
+        tr = Tracker(t, CAM, backend=backend)
         tr.reset(img, T)
         out.append([tr.track(img, P).T_camera_body for _ in range(3)])
     assert all(np.array_equal(a, b) for a, b in zip(*out))

@@ -1,0 +1,309 @@
+"""numba versions of the tracker's per-frame hot loops (optional; rbot.tracker falls back to the
+numpy path when numba is missing). They compute exactly what the numpy functions in
+rbot.correspondence, rbot.optimizer and rbot.tracker compute, line by line, without temporaries;
+tests compare both paths. Compiled on first use and cached on disk (numba cache=True).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_EPS_P = 1e-4
+
+
+@njit(cache=True, nogil=True)
+def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R, t, fx, fy, cx, cy,
+                scale, n_seg, h_f, D, var_min, min_cont, occl_keep,
+                out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_logp, out_segf, out_xc):
+    """Valid correspondence lines at pose (R, t) and `scale`; fills the out_ arrays, returns the count.
+    occl_keep (M,) bool: lines allowed by the occlusion test (all True for one body)."""
+    H, W = frame.shape[0], frame.shape[1]
+    M = points.shape[0]
+    L = n_seg * scale
+    half = (L - 1) / 2.0
+    Lf = h_f.shape[0]
+    count = 0
+    pf_pix = np.empty(L)
+    seg = np.empty(n_seg)
+    us = np.empty(L, np.int64)
+    vs = np.empty(L, np.int64)
+    logp = np.empty(D)
+    for m in range(M):
+        x = R[0, 0] * points[m, 0] + R[0, 1] * points[m, 1] + R[0, 2] * points[m, 2] + t[0]
+        y = R[1, 0] * points[m, 0] + R[1, 1] * points[m, 1] + R[1, 2] * points[m, 2] + t[1]
+        z = R[2, 0] * points[m, 0] + R[2, 1] * points[m, 1] + R[2, 2] * points[m, 2] + t[2]
+        if not z > 1e-3:
+            continue
+        nu = R[0, 0] * normals_b[m, 0] + R[0, 1] * normals_b[m, 1] + R[0, 2] * normals_b[m, 2]
+        nv = R[1, 0] * normals_b[m, 0] + R[1, 1] * normals_b[m, 1] + R[1, 2] * normals_b[m, 2]
+        norm = np.sqrt(nu * nu + nv * nv)
+        if not norm > 1e-6:
+            continue
+        nu /= norm
+        nv /= norm
+        if not min(d_f[m], d_b[m]) * fx / (z * scale) >= min_cont:
+            continue
+        cu = fx * x / z + cx
+        cv = fy * y / z + cy
+        ru = np.floor(cu + 0.5)
+        rv = np.floor(cv + 0.5)
+        if ru < 0 or ru >= W or rv < 0 or rv >= H:
+            continue
+        if not occl_keep[m]:
+            continue
+        horizontal = abs(nv) < abs(nu)
+        if horizontal:
+            n_major, n_minor, c_major, c_minor = nu, nv, cu, cv
+        else:
+            n_major, n_minor, c_major, c_minor = nv, nu, cv, cu
+        m0 = np.floor(c_major - half + 0.5)
+        slope = n_minor / n_major
+        inside = True
+        for j in range(L):
+            if n_major > 0:
+                major = m0 + j
+            else:
+                major = m0 + (L - 1) - j
+            minor = np.floor(c_minor + slope * (major - c_major) + 0.5)
+            if horizontal:
+                u, v = major, minor
+            else:
+                u, v = minor, major
+            if u < 0 or u >= W or v < 0 or v >= H:
+                inside = False
+                break
+            us[j] = np.int64(u)
+            vs[j] = np.int64(v)
+        if not inside:
+            continue
+        for j in range(L):
+            r = frame[vs[j], us[j], 0] >> shift
+            g = frame[vs[j], us[j], 1] >> shift
+            b = frame[vs[j], us[j], 2] >> shift
+            p = posterior_f[(np.int64(r) * nbins + np.int64(g)) * nbins + np.int64(b)]
+            pf_pix[j] = min(max(p, _EPS_P), 1.0 - _EPS_P)
+        if scale == 1:
+            for s in range(n_seg):
+                seg[s] = pf_pix[s]
+        else:
+            for s in range(n_seg):
+                f = 1.0
+                bb = 1.0
+                for q in range(scale):
+                    p = pf_pix[s * scale + q]
+                    f *= p
+                    bb *= 1.0 - p
+                tot = f + bb
+                seg[s] = f / tot if tot > 0 else 0.5
+        # p(d) = prod_i (P_f h_f(x_i) + P_b h_b(x_i)): factors >= 0.5 - amplitude > 0, at most
+        # distribution_length x function_length of them, far from underflow in float64
+        tot = 0.0
+        for d in range(D):
+            acc = 1.0
+            for i in range(Lf):
+                p = seg[d + i]
+                acc *= p * h_f[i] + (1.0 - p) * (1.0 - h_f[i])
+            logp[d] = acc
+            tot += acc
+        mean = 0.0
+        sq = 0.0
+        for d in range(D):
+            p = logp[d] / tot
+            logp[d] = np.log(p)
+            r = d - (D - 1) / 2.0
+            mean += p * r
+            sq += p * r * r
+        var = sq - mean * mean
+        out_idx[count] = m
+        out_c[count, 0] = cu
+        out_c[count, 1] = cv
+        out_n[count, 0] = nu
+        out_n[count, 1] = nv
+        out_k[count] = abs(n_major) / scale
+        out_dr[count] = (m0 + half - c_major) / n_major
+        out_mean[count] = mean
+        out_var[count] = max(var, var_min)
+        for d in range(D):
+            out_logp[count, d] = logp[d]
+        for s in range(n_seg):
+            out_segf[count, s] = seg[s]
+        out_xc[count, 0] = x
+        out_xc[count, 1] = y
+        out_xc[count, 2] = z
+        count += 1
+    return count
+
+
+@njit(cache=True, nogil=True)
+def _solve6(A, b):
+    """Gaussian elimination with partial pivoting; returns (x, ok)."""
+    n = 6
+    M = A.copy()
+    x = b.copy()
+    for col in range(n):
+        piv = col
+        best = abs(M[col, col])
+        for r in range(col + 1, n):
+            if abs(M[r, col]) > best:
+                best = abs(M[r, col])
+                piv = r
+        if not best > 1e-300:
+            return x, False
+        if piv != col:
+            for c in range(n):
+                tmp = M[col, c]
+                M[col, c] = M[piv, c]
+                M[piv, c] = tmp
+            tmp = x[col]
+            x[col] = x[piv]
+            x[piv] = tmp
+        for r in range(col + 1, n):
+            f = M[r, col] / M[col, col]
+            for c in range(col, n):
+                M[r, c] -= f * M[col, c]
+            x[r] -= f * x[col]
+    for r in range(n - 1, -1, -1):
+        s = x[r]
+        for c in range(r + 1, n):
+            s -= M[r, c] * x[c]
+        x[r] = s / M[r, r]
+    for r in range(n):
+        if not np.isfinite(x[r]):
+            return x, False
+    return x, True
+
+
+@njit(cache=True, nogil=True)
+def _apply_update(T, theta):
+    wx, wy, wz = theta[0], theta[1], theta[2]
+    th2 = wx * wx + wy * wy + wz * wz
+    th = np.sqrt(th2)
+    if th < 1e-8:
+        a = 1.0
+        b = 0.5
+    else:
+        a = np.sin(th) / th
+        b = (1.0 - np.cos(th)) / th2
+    K = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+    Rd = np.eye(3) + a * K + b * (K @ K)
+    D = np.eye(4)
+    D[:3, :3] = Rd
+    D[:3, 3] = Rd @ theta[3:]
+    return T @ D
+
+
+@njit(cache=True, nogil=True)
+def newton_updates(T, points, idx, c, n, k, dr, mean, var, logp, count, weight, fx, fy, cx, cy,
+                   n_update, n_global, learning_rate, lam_r, lam_t, min_valid):
+    """The Newton steps of one correspondence iteration; returns (T, steps taken)."""
+    D = logp.shape[1]
+    steps = 0
+    J = np.empty(6)
+    for j in range(n_update):
+        A = np.zeros((6, 6))
+        g = np.zeros(6)
+        kept = 0
+        R = T[:3, :3]
+        for q in range(count):
+            m = idx[q]
+            X0, X1, X2 = points[m, 0], points[m, 1], points[m, 2]
+            x = R[0, 0] * X0 + R[0, 1] * X1 + R[0, 2] * X2 + T[0, 3]
+            y = R[1, 0] * X0 + R[1, 1] * X1 + R[1, 2] * X2 + T[1, 3]
+            z = R[2, 0] * X0 + R[2, 1] * X1 + R[2, 2] * X2 + T[2, 3]
+            iz = 1.0 / z
+            u = fx * x * iz + cx
+            v = fy * y * iz + cy
+            nu, nv, kk = n[q, 0], n[q, 1], k[q]
+            delta = kk * (nu * (u - c[q, 0]) + nv * (v - c[q, 1]) - dr[q])
+            if j < n_global:
+                dl = (mean[q] - delta) / var[q]
+            else:
+                cc = delta + (D - 1) / 2.0
+                hi = np.int64(np.floor(cc)) + 1
+                lo = hi - 1
+                if lo < 0 or hi >= D:
+                    continue
+                dl = learning_rate * (logp[q, hi] - logp[q, lo]) / var[q]
+            kept += 1
+            a0 = kk * nu * fx * iz
+            a1 = kk * nv * fy * iz
+            a2 = -kk * (nu * fx * x + nv * fy * y) * iz * iz
+            b0 = a0 * R[0, 0] + a1 * R[1, 0] + a2 * R[2, 0]
+            b1 = a0 * R[0, 1] + a1 * R[1, 1] + a2 * R[2, 1]
+            b2 = a0 * R[0, 2] + a1 * R[1, 2] + a2 * R[2, 2]
+            J[0] = X1 * b2 - X2 * b1
+            J[1] = X2 * b0 - X0 * b2
+            J[2] = X0 * b1 - X1 * b0
+            J[3] = b0
+            J[4] = b1
+            J[5] = b2
+            w = weight[q]
+            wh = w / var[q]
+            for r in range(6):
+                g[r] += w * dl * J[r]
+                for s in range(6):
+                    A[r, s] += wh * J[r] * J[s]
+        if kept < min_valid:
+            continue
+        for r in range(3):
+            A[r, r] += lam_r
+            A[r + 3, r + 3] += lam_t
+        theta, ok = _solve6(A, g)
+        if not ok:
+            continue
+        Tn = _apply_update(T, theta)
+        good = Tn[2, 3] > 0
+        for r in range(4):
+            for s in range(4):
+                if not np.isfinite(Tn[r, s]):
+                    good = False
+        if not good:
+            continue
+        T = Tn
+        steps += 1
+    return T, steps
+
+
+@njit(cache=True, nogil=True)
+def histogram_counts(frame, shift, nbins, c, n, dist_px, sign, lu, lc, counts):
+    """Add the colour bins of the pixels sampled along each line to `counts` (nbins**3,):
+    from c + sign (lu + s) n, s = 0 .. min(round(dist - 2 lu), lc) - 1, inside the image."""
+    H, W = frame.shape[0], frame.shape[1]
+    n_steps = np.int64(np.ceil(lc))
+    total = 0
+    for m in range(c.shape[0]):
+        d = dist_px[m]
+        cnt = np.floor(min(d - 2.0 * lu, lc) + 0.5) if np.isfinite(d) else np.floor(lc + 0.5)
+        for s in range(n_steps):
+            if s >= cnt:
+                break
+            u = np.floor(c[m, 0] + sign * (lu + s) * n[m, 0] + 0.5)
+            v = np.floor(c[m, 1] + sign * (lu + s) * n[m, 1] + 0.5)
+            if u < 0 or u >= W or v < 0 or v >= H:
+                continue
+            ui = np.int64(u)
+            vi = np.int64(v)
+            r = np.int64(frame[vi, ui, 0] >> shift)
+            g = np.int64(frame[vi, ui, 1] >> shift)
+            b = np.int64(frame[vi, ui, 2] >> shift)
+            counts[(r * nbins + g) * nbins + b] += 1.0
+            total += 1
+    return total
+
+
+@njit(cache=True, nogil=True)
+def update_histograms(fg, bg, posterior_f, fg_counts, bg_counts, rate_f, rate_b, replace):
+    """H <- (1 - rate) H + rate C / sum(C) for both sides and p_f = H_f / (H_f + H_b) (0.5 if empty).
+    Returns False (and changes nothing) when a side has no pixel."""
+    tf = fg_counts.sum()
+    tb = bg_counts.sum()
+    if tf == 0 or tb == 0:
+        return False
+    af = 1.0 if replace else rate_f
+    ab = 1.0 if replace else rate_b
+    for i in range(fg.shape[0]):
+        fg[i] = (1.0 - af) * fg[i] + af * fg_counts[i] / tf
+        bg[i] = (1.0 - ab) * bg[i] + ab * bg_counts[i] / tb
+        s = fg[i] + bg[i]
+        posterior_f[i] = fg[i] / s if s > 0 else 0.5
+    return True
