@@ -108,8 +108,9 @@ def _cmd_render_sequence(args) -> int:
     return 0
 
 
-def make_tracker_factory(preset: str, progress: bool = False):
-    """factory(dataset, object, variant) -> tracker for rbot.evaluation (templates cached on disk)."""
+def make_tracker_factory(preset: str, progress: bool = False, **overrides):
+    """factory(dataset, object, variant) -> tracker for rbot.evaluation (templates cached on disk);
+    overrides are TrackerConfig fields (e.g. motion_prediction=True)."""
     from .body import Body
     from .evaluation import MODELED, StaticTracker
     from .templates import TemplateConfig, default_cache_path, load_or_generate
@@ -127,7 +128,7 @@ def make_tracker_factory(preset: str, progress: bool = False):
     def factory(ds, obj, variant):
         if preset == "static":
             return StaticTracker()
-        cfg = PRESETS[preset]()
+        cfg = PRESETS[preset](**overrides)
         body, t = templates_of(ds.mesh_path(obj), obj)
         if variant == MODELED:
             body2, t2 = templates_of(ds.occluder_mesh_path(), "occluder")
@@ -146,6 +147,10 @@ def _add_evaluate(sub):
     p.add_argument("--frame-step", type=int, default=1)
     p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg", "static"])
     p.add_argument("--out", default=None, help="report folder (default ROOT/results-PRESET-stepK)")
+    p.add_argument("--prediction", action="store_true", help="constant-velocity motion prediction")
+    p.add_argument("--recovery", action="store_true", help="search for the object again when lost")
+    p.add_argument("--no-resets", action="store_true",
+                   help="the user's protocol: no ground-truth resets after frame 0 (counts losses and recoveries)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_evaluate)
 
@@ -161,8 +166,20 @@ def _cmd_evaluate(args) -> int:
 
         raise InputError(f"unknown variants {bad}")
     out = args.out or str(Path(args.root) / f"results-{args.preset}-step{args.frame_step}")
-    res = evaluate(make_tracker_factory(args.preset, progress=not args.quiet), args.root, args.objects, variants,
-                   args.frame_step, out_dir=out, progress=not args.quiet, label=f"{args.preset}, step {args.frame_step}")
+    overrides = {}
+    if args.prediction:
+        overrides["motion_prediction"] = True
+    if args.recovery:
+        overrides["recovery"] = True
+    if overrides and args.preset == "static":
+        from .errors import InputError
+
+        raise InputError("--prediction / --recovery need a real tracker preset, not 'static'")
+    label = f"{args.preset}, step {args.frame_step}" + "".join(f", {k}" for k in overrides)
+    label += ", no resets" if args.no_resets else ", RBOT protocol"
+    res = evaluate(make_tracker_factory(args.preset, progress=not args.quiet, **overrides), args.root, args.objects,
+                   variants, args.frame_step, out_dir=out, progress=not args.quiet, label=label,
+                   resets=not args.no_resets)
     print(markdown_table(res))
     import numpy as np
 

@@ -50,6 +50,7 @@ class RunResult:
     mean_translation_error_mm: float
     mean_rotation_error_deg: float
     resets: int
+    recoveries: int
     ms_median: float
     ms_p95: float
     add_01d: float
@@ -62,8 +63,12 @@ class RunResult:
 
 
 def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_step: int = 1,
-                 vertices: np.ndarray | None = None, diameter: float | None = None, progress=None) -> RunResult:
-    """Run the RBOT protocol on one object x variant (variant MODELED tracks the occluder too)."""
+                 vertices: np.ndarray | None = None, diameter: float | None = None, progress=None,
+                 resets: bool = True) -> RunResult:
+    """Run the RBOT protocol on one object x variant (variant MODELED tracks the occluder too).
+
+    resets=False is the user's protocol: no ground-truth resets after frame 0; `resets` in the
+    result then counts losses (a success followed by a failure) and `recoveries` the reverse."""
     modeled = variant == MODELED
     img_variant = "d_occlusion" if modeled else variant
     gt = dataset.poses_first
@@ -77,8 +82,9 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
     else:
         tracker.reset(frame, gt[idx[0]])
         pose = gt[idx[0]].copy()
-    et, er, ok5, ok2, ms, adds = [], [], [], [], [], []
-    resets = 0
+    et, er, ok5, ok2, ms, adds, conf, lost = [], [], [], [], [], [], [], []
+    n_resets = 0
+    recoveries = 0
     for i in idx[1:]:
         frame = dataset.frame(obj, img_variant, i)
         t0 = time.perf_counter()
@@ -86,9 +92,13 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
             res = tracker.track(frame, poses)
             poses = [_pose_of(r) for r in res]
             pose = poses[0]
+            res = res[0]
         else:
-            pose = _pose_of(tracker.track(frame, pose))
+            res = tracker.track(frame, pose)
+            pose = _pose_of(res)
         ms.append((time.perf_counter() - t0) * 1000.0)
+        conf.append(float(getattr(res, "confidence", np.nan)))
+        lost.append(bool(getattr(res, "lost", False)))
         e_t, e_r = pose_errors(pose, gt[i])
         et.append(e_t)
         er.append(e_r)
@@ -96,17 +106,22 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
         ok2.append(e_t <= 0.02 and e_r <= 2.0)
         if vertices is not None and diameter:
             adds.append(add_error(pose, gt[i], vertices) <= 0.1 * diameter)
-        if modeled:
+        if not resets:
+            if len(ok5) > 1 and ok5[-2] and not ok5[-1]:
+                n_resets += 1
+            elif len(ok5) > 1 and not ok5[-2] and ok5[-1]:
+                recoveries += 1
+        elif modeled:
             e2t, e2r = pose_errors(poses[1], gt2[i])
             if not ok5[-1]:
-                resets += 1
+                n_resets += 1
                 poses[0] = gt[i].copy()
                 tracker.reset(frame, [gt[i], poses[1]], which=0)
             if e2t > 0.05 or e2r > 5.0:  # the occluder is reset independently
                 poses[1] = gt2[i].copy()
                 tracker.reset(frame, [poses[0], gt2[i]], which=1)
         elif not ok5[-1]:
-            resets += 1
+            n_resets += 1
             pose = gt[i].copy()
             tracker.reset(frame, pose)
         if progress is not None:
@@ -116,13 +131,14 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
         object=obj, variant=variant, frame_step=frame_step, n_frames=len(et),
         success_5=float(np.mean(ok5)), success_2=float(np.mean(ok2)),
         mean_translation_error_mm=float(np.mean(et) * 1000), mean_rotation_error_deg=float(np.mean(er)),
-        resets=resets, ms_median=float(np.median(ms_a)), ms_p95=float(np.percentile(ms_a, 95)),
+        resets=n_resets, recoveries=recoveries, ms_median=float(np.median(ms_a)), ms_p95=float(np.percentile(ms_a, 95)),
         add_01d=float(np.mean(adds)) if adds else float("nan"),
-        per_frame={"frame": idx[1:], "translation_error_m": et, "rotation_error_deg": er, "success": ok5, "ms": ms})
+        per_frame={"frame": idx[1:], "translation_error_m": et, "rotation_error_deg": er, "success": ok5, "ms": ms,
+                   "confidence": conf, "lost": lost})
 
 
 def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 1, out_dir=None,
-             make_vertices=None, progress: bool = True, label: str = "tracker") -> list[RunResult]:
+             make_vertices=None, progress: bool = True, label: str = "tracker", resets: bool = True) -> list[RunResult]:
     """Run `make_tracker(dataset, obj, variant)` over objects x variants and write the report.
 
     variants may include MODELED ('d_occlusion_modeled'); the factory then returns a two-body tracker.
@@ -143,7 +159,7 @@ def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 
             verts, diam = make_vertices(ds, obj)
         for v in variants:
             tracker = make_tracker(ds, obj, v)
-            results.append(run_sequence(tracker, ds, obj, v, frame_step, verts, diam, progress=bar))
+            results.append(run_sequence(tracker, ds, obj, v, frame_step, verts, diam, progress=bar, resets=resets))
     if bar is not None:
         bar.close()
     if out_dir is not None:
@@ -172,7 +188,8 @@ def write_report(results: list[RunResult], out_dir, label: str = "tracker") -> P
     md = [f"# Evaluation: {label}", "", f"frame step {results[0].frame_step}, {results[0].n_frames} frames per run", "",
           "## Success rate (%), 5 cm / 5 deg", markdown_table(results), "",
           "## Success rate (%), 2 cm / 2 deg", markdown_table(results, "success_2"), "",
-          "## Resets", markdown_table(results, "resets", 1.0, "{:.0f}"), "",
+          "## Resets (RBOT protocol) or losses (no-reset protocol)", markdown_table(results, "resets", 1.0, "{:.0f}"), "",
+          "## Recoveries without a reset (no-reset protocol)", markdown_table(results, "recoveries", 1.0, "{:.0f}"), "",
           "## Mean translation error (mm)", markdown_table(results, "mean_translation_error_mm", 1.0), "",
           "## Mean rotation error (deg)", markdown_table(results, "mean_rotation_error_deg", 1.0), "",
           "## Time per frame, median / p95 (ms)"]
@@ -187,12 +204,14 @@ def write_report(results: list[RunResult], out_dir, label: str = "tracker") -> P
             w.writerow(r.summary())
     with open(out / "per_frame.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["object", "variant", "frame", "translation_error_m", "rotation_error_deg", "success", "ms"])
+        w.writerow(["object", "variant", "frame", "translation_error_m", "rotation_error_deg", "success", "ms",
+                    "confidence", "lost"])
         for r in results:
             pf = r.per_frame
             for k in range(len(pf["frame"])):
                 w.writerow([r.object, r.variant, pf["frame"][k], f"{pf['translation_error_m'][k]:.6f}",
-                            f"{pf['rotation_error_deg'][k]:.4f}", int(pf["success"][k]), f"{pf['ms'][k]:.3f}"])
+                            f"{pf['rotation_error_deg'][k]:.4f}", int(pf["success"][k]), f"{pf['ms'][k]:.3f}",
+                            f"{pf['confidence'][k]:.4f}", int(pf["lost"][k])])
     plot_results(results, out)
     return out
 

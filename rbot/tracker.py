@@ -7,7 +7,8 @@ body-frame twist.  The histograms are updated once per frame at the final pose.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, replace
+import time
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from .correspondence import (Lines, distributions, line_pixels, min_variance, mo
 from .errors import InputError
 from .geometry import check_pose, orthonormalize
 from .histograms import ColorHistograms
+from .motion import ConstantVelocity
 from .optimizer import apply_update, local_derivative, newton_step, residuals_and_jacobian
 
 
@@ -41,6 +43,12 @@ class TrackerConfig:
     min_valid_lines: fewer valid lines than this -> no update in that iteration; at the end -> lost.
     lost_threshold: TrackResult.lost when confidence < this.
     occlusion_dilation_px: multi-body only: radius around a line centre that must not be covered by a nearer body.
+    motion_prediction: start each frame from a constant-velocity prediction (rbot.motion) instead of
+        the given pose; the velocity is damped by the last confidence and cleared by reset().
+    prediction_gain: fraction of the last inter-frame motion that is predicted.
+    recovery: when a frame is lost, search hypotheses around the last good pose (and do not update
+        the colour model with a lost pose).
+    recovery_max_hypotheses: bound on the hypotheses tried per lost frame (each costs ~3/7 of a frame).
     """
 
     n_lines: int = 200
@@ -65,6 +73,10 @@ class TrackerConfig:
     min_valid_lines: int = 10
     lost_threshold: float = 0.2
     occlusion_dilation_px: float = 4.0
+    motion_prediction: bool = False
+    prediction_gain: float = 1.0
+    recovery: bool = False
+    recovery_max_hypotheses: int = 12
 
     def __post_init__(self):
         def need(cond, msg):
@@ -97,6 +109,9 @@ class TrackerConfig:
         need(self.tikhonov_rotation >= 0 and self.tikhonov_translation >= 0, "Tikhonov parameters must be >= 0")
         need(0.0 <= self.lost_threshold <= 1.0, "lost_threshold must be in [0, 1]")
         need(self.occlusion_dilation_px >= 0, "occlusion_dilation_px must be >= 0")
+        need(0.0 <= self.prediction_gain <= 2.0, "prediction_gain must be in [0, 2]")
+        need(isinstance(self.recovery_max_hypotheses, (int, np.integer)) and self.recovery_max_hypotheses >= 1,
+             "recovery_max_hypotheses must be an integer >= 1")
 
     @property
     def n_segments(self) -> int:
@@ -148,6 +163,7 @@ class TrackResult:
     n_iterations: int
     view: int = -1
     timings_ms: dict = field(default_factory=dict, repr=False)
+    recovered: bool = False
 
 
 def check_frame(frame, intrinsics: Intrinsics) -> np.ndarray:
@@ -217,6 +233,17 @@ class Tracker:
         self._h_f = step_function(config.function_length, config.function_amplitude, config.function_slope)
         self._var_min = min_variance(config.function_amplitude, config.function_slope)
         self.occlusion = None  # callable(center (M,2), Xc (M,3)) -> keep mask, set by MultiTracker
+        self.profile = False  # True: TrackResult.timings_ms gets per-stage times (benchmarks)
+        self.stage_ms: dict = {}
+        self.motion = ConstantVelocity(config.prediction_gain)
+        self._last_good = None
+
+    def _tic(self) -> float:
+        return time.perf_counter() if self.profile else 0.0
+
+    def _toc(self, stage: str, t0: float) -> None:
+        if self.profile:
+            self.stage_ms[stage] = self.stage_ms.get(stage, 0.0) + (time.perf_counter() - t0) * 1000.0
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -241,8 +268,11 @@ class Tracker:
 
     # ------------------------------------------------------------------ public API
     def reset(self, frame=None, T_camera_body=None) -> None:
-        """Forget the colour model; with a frame and pose, re-initialise it from them."""
+        """Forget the colour model, the velocity and the last good pose; with a frame and pose,
+        re-initialise the colour model from them."""
         self.histograms.reset()
+        self.motion.reset()
+        self._last_good = None
         if frame is not None:
             if T_camera_body is None:
                 raise InputError("reset(frame, T_camera_body) needs the pose together with the frame")
@@ -250,19 +280,96 @@ class Tracker:
             T = check_pose(T_camera_body)
             if T[2, 3] > 0:
                 self._update_histograms(frame, _Projection(self.templates, T, self.config.n_lines, self.intrinsics))
+                self._last_good = T
+                if self.config.motion_prediction:
+                    self.motion.update(T, 1.0)
 
     def track(self, frame, T_camera_body) -> TrackResult:
         """Refine T_camera_body (4x4, the pose predicted for this frame) on `frame` ((H, W, 3) uint8 RGB)."""
         check_frame(frame, self.intrinsics)
-        T0 = check_pose(T_camera_body)
+        T_given = check_pose(T_camera_body)
+        cfg = self.config
+        self.stage_ms = {}
+        T0 = self.motion.predict(T_given) if cfg.motion_prediction else T_given
         early = self._begin(frame, T0)
         if early is not None:
+            early.T_camera_body = T_given
+            self._after(early)
             return early
-        T, n_iter = T0, 0
-        for i in range(self.config.n_corr_iterations):
+        T, n_iter = self._iterate(frame, T0, range(cfg.n_corr_iterations))
+        res, proj = self._evaluate(frame, T_given, T, n_iter)
+        if cfg.recovery and res.lost and self._last_good is not None:
+            t0 = self._tic()
+            res, proj = self._recover(frame, T_given, res, proj)
+            self._toc("recovery", t0)
+        if proj is not None and not (cfg.recovery and res.lost):
+            t0 = self._tic()
+            self._update_histograms(frame, proj)
+            self._toc("colour_model", t0)
+        res.timings_ms = dict(self.stage_ms)
+        self._after(res)
+        return res
+
+    def _after(self, res):
+        if self.config.motion_prediction:
+            thr = max(self.config.lost_threshold, 1e-6)
+            quality = 0.0 if res.lost else float(np.clip((res.confidence - thr) / thr, 0.0, 1.0))
+            self.motion.update(res.T_camera_body, quality)
+        if not res.lost:
+            self._last_good = res.T_camera_body
+
+    def _iterate(self, frame, T, iterations):
+        n_iter = 0
+        for i in iterations:
             T, n = self._correspondence_iteration(frame, T, i)
             n_iter += n
-        return self._finish(frame, T0, T, n_iter)
+        return T, n_iter
+
+    def _hypotheses(self, T_good):
+        """Starting poses around the last good pose: +-30 deg about the line of sight and about the two
+        image axes (through the body centre), lateral shifts of 1.5x the reach of the coarsest
+        correspondence lines, and +-12 % depth."""
+        from .geometry import exp_so3
+
+        t = T_good[:3, 3]
+        z = t / np.linalg.norm(t)
+        x = np.cross([0.0, 1.0, 0.0], z)
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        cfg = self.config
+        reach_px = 0.5 * cfg.n_segments * max(cfg.scales)
+        a = 1.5 * reach_px * float(np.linalg.norm(t)) / self.intrinsics.fx
+        out = []
+        for axis, ang in ((z, 30), (z, -30), (x, 30), (x, -30), (y, 30), (y, -30)):
+            T = T_good.copy()
+            T[:3, :3] = exp_so3(axis * np.radians(ang)) @ T_good[:3, :3]
+            out.append(T)
+        for shift in (a * x, -a * x, a * y, -a * y, 0.12 * t, -0.12 * t):
+            T = T_good.copy()
+            T[:3, 3] = t + shift
+            out.append(T)
+        order = [0, 6, 2, 8, 1, 7, 3, 9, 4, 10, 5, 11]  # interleave rotations and shifts
+        return [out[k] for k in order][: self.config.recovery_max_hypotheses]
+
+    def _recover(self, frame, T_given, res, proj):
+        """Refine each hypothesis with the three coarse correspondence iterations, keep the most
+        confident, finish it with the fine ones; accept it only if it is no longer lost."""
+        cfg = self.config
+        coarse = range(min(3, cfg.n_corr_iterations))
+        best_T, best_conf = None, res.confidence
+        for T_h in self._hypotheses(self._last_good):
+            T, _ = self._iterate(frame, T_h, coarse)
+            r, _ = self._evaluate(frame, T_given, T, 0)
+            if r.confidence > best_conf and r.n_valid_lines >= cfg.min_valid_lines:
+                best_T, best_conf = T, r.confidence
+        if best_T is None:
+            return res, proj
+        T, n = self._iterate(frame, best_T, range(len(coarse), cfg.n_corr_iterations))
+        r, p = self._evaluate(frame, T_given, T, res.n_iterations + n)
+        if r.lost or r.confidence <= res.confidence:
+            return res, proj
+        r.recovered = True
+        return r, p
 
     def _begin(self, frame, T0):
         """Initialise the colour model if needed; a TrackResult if tracking cannot start."""
@@ -274,26 +381,49 @@ class Tracker:
                 return TrackResult(T0, 0, 0.0, True, 0)
         return None
 
-    def _finish(self, frame, T0, T, n_iter) -> TrackResult:
-        """Confidence and line count at the final pose, then the once-per-frame histogram update."""
+    def _evaluate(self, frame, T0, T, n_iter):
+        """(TrackResult, projection at the final pose) with confidence and line count there;
+        the result carries T0 and lost=True when too few lines remain."""
+        t0 = self._tic()
         T = T.copy()
         T[:3, :3] = orthonormalize(T[:3, :3])  # remove round-off drift of the 14 updates
         proj = _Projection(self.templates, T, self.config.n_lines, self.intrinsics)
         lines = self._lines(frame, T, 1, proj)
         n_valid = 0 if lines is None else len(lines)
         if n_valid < self.config.min_valid_lines:
-            return TrackResult(T0, n_valid, 0.0, True, n_iter, proj.view)
+            self._toc("confidence", t0)
+            return TrackResult(T0, n_valid, 0.0, True, n_iter, proj.view), None
         confidence = self._confidence(lines, T)
-        self._update_histograms(frame, proj)
-        return TrackResult(T, n_valid, confidence, confidence < self.config.lost_threshold, n_iter, proj.view)
+        self._toc("confidence", t0)
+        return TrackResult(T, n_valid, confidence, confidence < self.config.lost_threshold, n_iter, proj.view), proj
+
+    def _finish(self, frame, T0, T, n_iter) -> TrackResult:
+        """_evaluate, then the once-per-frame histogram update (used by MultiTracker)."""
+        res, proj = self._evaluate(frame, T0, T, n_iter)
+        if proj is not None:
+            t0 = self._tic()
+            self._update_histograms(frame, proj)
+            self._toc("colour_model", t0)
+        res.timings_ms = dict(self.stage_ms)
+        return res
 
     # ------------------------------------------------------------------ the method
     def _correspondence_iteration(self, frame, T, i):
         cfg = self.config
         scale = cfg.scale(i)
+        t0 = self._tic()
         lines = self._lines(frame, T, scale)
+        self._toc("lines", t0)
         if lines is None or len(lines) < cfg.min_valid_lines:
             return T, 0
+        t0 = self._tic()
+        T, n = self._optimise(lines, T, i)
+        self._toc("optimisation", t0)
+        return T, n
+
+    def _optimise(self, lines, T, i):
+        """The n_update_iterations Newton steps of correspondence iteration i."""
+        cfg = self.config
         cam = self.intrinsics
         if cfg.standard_deviations:
             sd = cfg.standard_deviations[min(i, len(cfg.standard_deviations) - 1)]
@@ -515,7 +645,10 @@ class MultiTracker:
         r = self.trackers[b].config.occlusion_dilation_px
         offsets = np.array([[0.0, 0.0], [r, 0.0], [-r, 0.0], [0.0, r], [0.0, -r]])
 
+        tracker = self.trackers[b]
+
         def keep(center, Xc):
+            t0 = tracker._tic()
             m = len(center)
             uv = (center[:, None, :] + offsets[None]).reshape(-1, 2)
             d = np.column_stack([(uv[:, 0] - cam.cx) / cam.fx, (uv[:, 1] - cam.cy) / cam.fy, np.ones(len(uv))])
@@ -531,7 +664,9 @@ class MultiTracker:
                 if len(ray_idx):
                     dist = np.linalg.norm(locs - origins[ray_idx], axis=1)
                     covered[ray_idx[dist < own[ray_idx]]] = True
-            return ~covered.reshape(m, len(offsets)).any(axis=1)
+            out = ~covered.reshape(m, len(offsets)).any(axis=1)
+            tracker._toc("occlusion", t0)
+            return out
 
         return keep
 
@@ -542,6 +677,8 @@ class MultiTracker:
         check_frame(frame, self.intrinsics)
         T0 = [check_pose(T, f"poses[{k}]") for k, T in enumerate(poses)]
         self._poses = list(T0)
+        for tr in self.trackers:
+            tr.stage_ms = {}
         results = [tr._begin(frame, T) for tr, T in zip(self.trackers, T0)]
         active = [k for k in range(self.n_bodies) if results[k] is None]
         for k, tr in enumerate(self.trackers):
