@@ -254,6 +254,105 @@ class _Recorder:
         return res
 
 
+def _add_track(sub):
+    p = sub.add_parser("track", help="track bodies through a video, an image folder or a live camera")
+    p.add_argument("source", nargs="?", default=None, help="video file or folder of images")
+    p.add_argument("--camera-index", type=int, default=None, help="read a live camera instead of a file")
+    p.add_argument("--mesh", action="append", required=True, help="mesh file (repeat for several bodies)")
+    p.add_argument("--unit", default="m", help="mesh unit: mm, cm, m or metres per unit")
+    p.add_argument("--camera", required=True, help="camera file (JSON/YAML: fx fy cx cy width height)")
+    p.add_argument("--init-pose", action="append", required=True,
+                   help="initial T_camera_body per mesh (JSON, or a text file of 12/16 numbers)")
+    p.add_argument("--pose-unit", default="m", help="unit of translations in text pose files")
+    p.add_argument("--out", default="rbot_track_out", help="output folder (poses.jsonl)")
+    p.add_argument("--overlay", default=None, help="write an overlay video (e.g. out.mp4)")
+    p.add_argument("--show-confidence", action="store_true", help="print the confidence on the overlay")
+    p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg"])
+    p.add_argument("--prediction", action="store_true", help="constant-velocity motion prediction")
+    p.add_argument("--recovery", action="store_true", help="search for a lost body again")
+    p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--n-divides", type=int, default=4, help="template views: 10 * 4^n + 2 (cached on disk)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_track)
+
+
+def _cmd_track(args) -> int:
+    import json
+
+    from .body import Body
+    from .errors import InputError
+    from .io import FrameSource, read_camera_file, read_pose_file
+    from .overlay import VideoWriter, confidence_color, draw_contour, label
+    from .templates import TemplateConfig, default_cache_path, load_or_generate
+    from .tracker import PRESETS, MultiTracker, Tracker
+
+    if len(args.mesh) != len(args.init_pose):
+        raise InputError(f"got {len(args.mesh)} --mesh and {len(args.init_pose)} --init-pose: give one pose per mesh")
+    if args.source is None and args.camera_index is None:
+        raise InputError("give a video file or image folder, or --camera-index N")
+    cam = read_camera_file(args.camera)
+    poses = [read_pose_file(p, args.pose_unit) for p in args.init_pose]
+    bodies = [Body.from_file(m, args.unit) for m in args.mesh]
+    cfg = PRESETS[args.preset](motion_prediction=args.prediction, recovery=args.recovery)
+    tcfg = TemplateConfig(n_divides=args.n_divides)
+    templates = [load_or_generate(b, tcfg, default_cache_path(b, tcfg), progress=not args.quiet) for b in bodies]
+    tracker = Tracker(templates[0], cam, cfg) if len(bodies) == 1 else MultiTracker(bodies, templates, cam, cfg)
+    source = FrameSource(args.source, args.camera_index)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    video = None
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(source) or None, desc="track", unit="frame")
+    n = 0
+    t_track = 0.0
+    with open(out / "poses.jsonl", "w") as log:
+        for i, frame in enumerate(source):
+            if args.max_frames is not None and i >= args.max_frames:
+                break
+            if frame.shape[:2] != cam.shape:
+                raise InputError(f"frame {i} of {source.name} is {frame.shape[1]}x{frame.shape[0]} but the camera "
+                                 f"file says {cam.width}x{cam.height}")
+            t0 = time.perf_counter()
+            if len(bodies) == 1:
+                if i == 0:
+                    tracker.reset(frame, poses[0])
+                results = [tracker.track(frame, poses[0])]
+            else:
+                if i == 0:
+                    tracker.reset(frame, poses)
+                results = tracker.track(frame, poses)
+            t_track += time.perf_counter() - t0
+            poses = [r.T_camera_body for r in results]
+            for b, r in zip(bodies, results):
+                log.write(json.dumps({"frame": i, "body": b.name, "T_camera_body": r.T_camera_body.tolist(),
+                                      "confidence": round(r.confidence, 4), "lost": r.lost,
+                                      "n_valid_lines": r.n_valid_lines}) + "\n")
+            if args.overlay:
+                if video is None:
+                    video = VideoWriter(args.overlay, cam.width, cam.height, source.fps)
+                img = frame
+                for t, r in zip(templates, results):
+                    img = draw_contour(img, t, r.T_camera_body, cam, confidence_color(r.confidence))
+                if args.show_confidence:
+                    img = label(img, "  ".join(f"{b.name} {r.confidence:.2f}{' LOST' if r.lost else ''}"
+                                               for b, r in zip(bodies, results)))
+                video.write(img)
+            n += 1
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(fps=f"{n / max(t_track, 1e-9):.0f}")
+    if bar is not None:
+        bar.close()
+    if video is not None:
+        video.close()
+    print(f"tracked {n} frames of {source.name}: {1000 * t_track / max(n, 1):.2f} ms/frame; poses in "
+          f"{out / 'poses.jsonl'}" + (f", overlay {args.overlay}" if args.overlay else ""))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rbot", description="Sparse region-based 6-DoF object tracking on a CPU.")
     parser.add_argument("--version", action="version", version=f"rbot {__version__}")
@@ -262,6 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_render_sequence(sub)
     _add_evaluate(sub)
     _add_demo(sub)
+    _add_track(sub)
     return parser
 
 

@@ -232,8 +232,10 @@ def plot_results(results: list[RunResult], out: Path) -> None:
     axes[0].set_ylabel("translation error (mm)")
     axes[1].set_ylabel("rotation error (deg)")
     axes[1].set_xlabel("frame")
-    axes[0].set_yscale("symlog", linthresh=5)
-    axes[1].set_yscale("symlog", linthresh=1)
+    axes[0].set_yscale("log")
+    axes[1].set_yscale("log")
+    axes[0].set_ylim(bottom=0.1)
+    axes[1].set_ylim(bottom=0.01)
     if len(results) <= 12:
         axes[0].legend(fontsize=6, ncol=3)
     fig.tight_layout()

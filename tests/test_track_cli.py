@@ -1,0 +1,70 @@
+import json
+
+import numpy as np
+import pytest
+
+from rbot import Intrinsics
+from rbot.cli import main
+from rbot.io import read_camera_file, read_pose_file, write_camera_file, write_pose_file
+from rbot.errors import InputError
+from rbot.metrics import pose_errors
+from conftest import MESHES, requires_render
+
+CAM = Intrinsics(325.0, 323.6, 161.9, 128.4, 320, 256)
+
+
+def test_camera_and_pose_files(tmp_path):
+    write_camera_file(tmp_path / "cam.json", CAM)
+    assert read_camera_file(tmp_path / "cam.json") == CAM
+    (tmp_path / "cam.yaml").write_text("fx: 325.0\nfy: 323.6\ncx: 161.9\ncy: 128.4\nwidth: 320\nheight: 256\n")
+    assert read_camera_file(tmp_path / "cam.yaml") == CAM
+    (tmp_path / "bad.yaml").write_text("fx: 325.0\n")
+    with pytest.raises(InputError, match="missing"):
+        read_camera_file(tmp_path / "bad.yaml")
+    T = np.eye(4)
+    T[:3, 3] = [0.01, 0.02, 0.6]
+    write_pose_file(tmp_path / "p.json", T)
+    assert np.allclose(read_pose_file(tmp_path / "p.json"), T)
+    (tmp_path / "p.txt").write_text("1 0 0 0 1 0 0 0 1 10 20 600\n")
+    assert np.allclose(read_pose_file(tmp_path / "p.txt", "mm"), T)
+    with pytest.raises(InputError, match="millimetres"):
+        read_pose_file(tmp_path / "p.txt", "m")
+    (tmp_path / "behind.txt").write_text("1 0 0 0 1 0 0 0 1 0 0 -1\n")
+    with pytest.raises(InputError, match="behind the camera"):
+        read_pose_file(tmp_path / "behind.txt")
+
+
+@requires_render
+def test_track_a_rendered_mp4(tmp_path):
+    from rbot import Body
+    from rbot.overlay import VideoWriter
+    from rbot.render import Renderer
+    from rbot.sequence import MovingBackground, random_trajectory
+
+    body = Body.from_file(MESHES / "drill.obj", 1.0)
+    poses = random_trajectory(12, seed=4, diameter=body.diameter, intrinsics=CAM)
+    r = Renderer(CAM, [body])
+    bg = MovingBackground(CAM, 12, seed=4)
+    w = VideoWriter(tmp_path / "seq.mp4", CAM.width, CAM.height, fps=30)
+    for i, T in enumerate(poses):
+        w.write(r.render([T], background=bg.frame(i), masks=False).rgb)
+    w.close()
+    write_camera_file(tmp_path / "cam.json", CAM)
+    write_pose_file(tmp_path / "init.json", poses[0])
+    rc = main(["track", str(tmp_path / "seq.mp4"), "--mesh", str(MESHES / "drill.obj"), "--unit", "m",
+               "--camera", str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "init.json"),
+               "--out", str(tmp_path / "out"), "--overlay", str(tmp_path / "overlay.mp4"), "--show-confidence",
+               "--n-divides", "3", "--quiet"])
+    assert rc == 0
+    rows = [json.loads(line) for line in (tmp_path / "out" / "poses.jsonl").read_text().splitlines()]
+    assert len(rows) == 12 and all(set(r) >= {"frame", "T_camera_body", "confidence", "lost"} for r in rows)
+    errs = [pose_errors(np.array(r["T_camera_body"]), T) for r, T in zip(rows, poses)]
+    assert sum(e[0] < 0.05 and e[1] < 5 for e in errs) >= 10
+    assert (tmp_path / "overlay.mp4").stat().st_size > 1000
+
+
+def test_track_errors(tmp_path, capsys):
+    write_camera_file(tmp_path / "cam.json", CAM)
+    rc = main(["track", str(tmp_path / "none.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
+               str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "a.json"), "--init-pose", str(tmp_path / "b.json")])
+    assert rc == 1 and "one pose per mesh" in capsys.readouterr().err
