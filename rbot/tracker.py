@@ -71,7 +71,7 @@ class TrackerConfig:
     tikhonov_translation: float = 500000.0
     standard_deviations: tuple = ()
     min_valid_lines: int = 10
-    lost_threshold: float = 0.2
+    lost_threshold: float = 0.5
     occlusion_dilation_px: float = 4.0
     motion_prediction: bool = False
     prediction_gain: float = 1.0
@@ -312,8 +312,9 @@ class Tracker:
 
     def _after(self, res):
         if self.config.motion_prediction:
-            thr = max(self.config.lost_threshold, 1e-6)
-            quality = 0.0 if res.lost else float(np.clip((res.confidence - thr) / thr, 0.0, 1.0))
+            # full velocity from halfway between the lost threshold and 1, none when lost
+            thr = self.config.lost_threshold
+            quality = 0.0 if res.lost else float(np.clip(2.0 * (res.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1))
             self.motion.update(res.T_camera_body, quality)
         if not res.lost:
             self._last_good = res.T_camera_body
