@@ -50,10 +50,10 @@ class RunResult:
     mean_translation_error_mm: float
     mean_rotation_error_deg: float
     resets: int
-    recoveries: int
     ms_median: float
     ms_p95: float
     add_01d: float
+    recoveries: int = 0
     per_frame: dict = field(default_factory=dict, repr=False)
 
     def summary(self) -> dict:
@@ -239,7 +239,7 @@ def plot_results(results: list[RunResult], out: Path) -> None:
     if len(results) <= 12:
         axes[0].legend(fontsize=6, ncol=3)
     fig.tight_layout()
-    fig.savefig(out / "error_over_time.png", dpi=110)
+    fig.savefig(out / "error_over_time.png", dpi=80)
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(10, 2 + 0.25 * len(results)))
     for k, r in enumerate(results):

@@ -301,6 +301,18 @@ def _silhouette_candidates(mesh_data, facing, R_bc, centre, focal, rng, m):
     return X, q, tan
 
 
+def _projected_boxes(V, R_bc, centres, focal, half_image, margin=1.0):
+    """(K, 4) image boxes (u_min, v_min, u_max, v_max) of the mesh vertices seen from K views,
+    grown by `margin` px and clipped to the view image."""
+    out = np.empty((len(R_bc), 4))
+    for k in range(len(R_bc)):
+        X = (V - centres[k]) @ R_bc[k]
+        uv = focal * X[:, :2] / X[:, 2:3]
+        out[k, :2] = np.maximum(uv.min(axis=0) - margin, -half_image)
+        out[k, 2:] = np.minimum(uv.max(axis=0) + margin, half_image)
+    return out
+
+
 def _bisect(rays, view, base, direction, lam_in, lam_out, iters):
     """Boundary between a hitting point base+lam_in*dir and a missing one base+lam_out*dir."""
     for _ in range(iters):
@@ -350,9 +362,10 @@ def _refine_candidates(rays, view, q, tan):
     return ok, n
 
 
-def _march(rays, view, q, n, sign, step, start, limit_px, half_image):
-    """Distance (px) from q along sign*n to the first hit/miss change; inf if the view image
-    border (|u| or |v| > half_image) or limit_px is reached first."""
+def _march(rays, view, q, n, sign, step, start, limit_px, box):
+    """Distance (px) from q along sign*n to the first hit/miss change; inf if limit_px is reached
+    or the point leaves `box` ((M, 4): u_min, v_min, u_max, v_max per point) first: the box of the
+    view's projected vertices (nothing can be hit outside it) clipped to the view image."""
     m = len(q)
     direction = sign * n
     first = rays.hits(view, q + start * direction)  # inside for sign -1, outside for +1
@@ -363,7 +376,9 @@ def _march(rays, view, q, n, sign, step, start, limit_px, half_image):
     while len(active):
         lam = start + step * k * (1.0 + _MARCH_GROWTH * k)  # growing steps: fine near the contour
         pts = q[active] + lam * direction[active]
-        out_of_image = np.abs(pts).max(axis=1) > half_image
+        b = box[active]
+        out_of_image = ((pts[:, 0] < b[:, 0]) | (pts[:, 1] < b[:, 1]) | (pts[:, 0] > b[:, 2])
+                        | (pts[:, 1] > b[:, 3]))
         if lam > limit_px:
             out_of_image[:] = True
         h = rays.hits(view[active], pts)
@@ -476,8 +491,10 @@ def generate_templates(body, config: TemplateConfig = TemplateConfig(), progress
         X = np.concatenate([np.concatenate([a[0] for a in accepted[int(i)]]) for i in chunk])
         q = np.concatenate([np.concatenate([a[1] for a in accepted[int(i)]]) for i in chunk])
         n2 = np.concatenate([np.concatenate([a[2] for a in accepted[int(i)]]) for i in chunk])
-        fg = _march(rays, view, q, n2, -1.0, step, _ACCEPT_EPS[-1], 2.0 * S, np.inf)
-        bg = _march(rays, view, q, n2, +1.0, step, _ACCEPT_EPS[-1], 2.0 * S, half_image)
+        no_box = np.tile([-np.inf, -np.inf, np.inf, np.inf], (len(view), 1))
+        fg = _march(rays, view, q, n2, -1.0, step, _ACCEPT_EPS[-1], 2.0 * S, no_box)
+        box = _projected_boxes(V, R_bc[chunk], centres[chunk], focal, half_image)
+        bg = _march(rays, view, q, n2, +1.0, step, _ACCEPT_EPS[-1], 2.0 * S, box[view - chunk[0]])
         z = X[:, 2]
         scale = z / focal  # px -> metres in the plane of the point
         Rb = R_bc[view]

@@ -16,7 +16,7 @@ import numpy as np
 
 
 def load(dirs):
-    conf, fail = [], []
+    conf, fail, obj = [], [], []
     for d in dirs:
         with open(Path(d) / "per_frame.csv") as fh:
             for row in csv.DictReader(fh):
@@ -24,7 +24,8 @@ def load(dirs):
                     continue
                 conf.append(float(row["confidence"]))
                 fail.append(row["success"] == "0")
-    return np.array(conf), np.array(fail)
+                obj.append(row["object"])
+    return np.array(conf), np.array(fail), np.array(obj)
 
 
 def main():
@@ -32,15 +33,24 @@ def main():
     ap.add_argument("dirs", nargs="+")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    conf, fail = load(args.dirs)
+    conf, fail, obj = load(args.dirs)
     thr = np.linspace(0, 1, 101)
     flagged_fail = np.array([(conf[fail] < t).mean() if fail.any() else np.nan for t in thr])
     flagged_good = np.array([(conf[~fail] < t).mean() for t in thr])
     print(f"{len(conf)} frames, {fail.sum()} failures")
     print("| threshold | failures flagged lost (%) | good frames flagged lost (%) |\n|---|---|---|")
-    for t in (0.2, 0.3, 0.4, 0.45, 0.5, 0.55, 0.6):
+    for t in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9):
         k = int(round(t * 100))
         print(f"| {t:.2f} | {100 * flagged_fail[k]:.1f} | {100 * flagged_good[k]:.1f} |")
+    from rbot.tracker import TrackerConfig
+
+    t = TrackerConfig().lost_threshold
+    print(f"\nper object at the default lost_threshold {t}:\n| object | failures | flagged lost (%) | good frames "
+          "flagged (%) |\n|---|---|---|---|")
+    for o in np.unique(obj):
+        m = obj == o
+        ff = (conf[m & fail] < t).mean() if (m & fail).any() else float("nan")
+        print(f"| {o} | {(m & fail).sum()} | {100 * ff:.1f} | {100 * (conf[m & ~fail] < t).mean():.1f} |")
     if args.out:
         import matplotlib
 
