@@ -394,7 +394,7 @@ class Tracker:
         if n_valid < self.config.min_valid_lines:
             self._toc("confidence", t0)
             return TrackResult(T0, n_valid, 0.0, True, n_iter, proj.view), None
-        confidence = self._confidence(lines, T)
+        confidence = self._confidence(lines)
         self._toc("confidence", t0)
         return TrackResult(T, n_valid, confidence, confidence < self.config.lost_threshold, n_iter, proj.view), proj
 
@@ -432,8 +432,6 @@ class Tracker:
         else:
             weight = np.ones(len(lines))
         if self.backend == "numba":
-            from . import _kernels
-
             idx = np.arange(len(lines))
             return _kernels.newton_updates(
                 T, lines.points_body, idx, lines.center, lines.normal, lines.k, lines.delta_r, lines.mean,
@@ -512,15 +510,14 @@ class Tracker:
     def _lines_numba(self, frame, T, scale, view, keep):
         """The same lines as the numpy path of _lines, from the compiled kernel (keep: (n_lines,) bool
         of lines allowed before the kernel's own checks)."""
-        from . import _kernels
-
         cfg = self.config
         cam = self.intrinsics
         M = cfg.n_lines
         t = self.templates
         points = t.centers64[view, :M]
         D, nseg = cfg.distribution_length, cfg.n_segments
-        buf = self._buffers(M, D, nseg)
+        buf = (np.empty(M, np.int64), np.empty((M, 2)), np.empty((M, 2)), np.empty(M), np.empty(M),
+               np.empty(M), np.empty(M), np.empty((M, D)), np.empty((M, nseg)), np.empty((M, 3)))
         h = self.histograms
         count = _kernels.build_lines(
             frame, h.posterior_f, h.shift, h.n_bins, points, t.normals64[view, :M], t.fg_distances64[view, :M],
@@ -529,22 +526,14 @@ class Tracker:
         if count == 0:
             return None
         idx, c, n, k, dr, mean, var, logp, segf, _ = (b[:count] for b in buf)
-        return Lines(points_body=points[idx], center=c.copy(), normal=n.copy(), k=k.copy(), delta_r=dr.copy(),
-                     mean=mean.copy(), variance=var.copy(), log_p=logp.copy(), seg_f=segf.copy(), scale=scale)
+        return Lines(points_body=points[idx], center=c, normal=n, k=k, delta_r=dr, mean=mean, variance=var,
+                     log_p=logp, seg_f=segf, scale=scale)
 
-    def _buffers(self, M, D, nseg):
-        key = (M, D, nseg)
-        if getattr(self, "_buf_key", None) != key:
-            self._buf = (np.empty(M, np.int64), np.empty((M, 2)), np.empty((M, 2)), np.empty(M), np.empty(M),
-                         np.empty(M), np.empty(M), np.empty((M, D)), np.empty((M, nseg)), np.empty((M, 3)))
-            self._buf_key = key
-        return self._buf
-
-    def _confidence(self, lines: Lines, T) -> float:
+    def _confidence(self, lines: Lines) -> float:
         """Mean over lines of (foreground probability of the 6 segments inside the contour minus
-        that of the 6 segments outside it), at the final pose; clipped to [0, 1]."""
-        cam = self.intrinsics
-        delta, _ = residuals_and_jacobian(lines, T, cam.fx, cam.fy, cam.cx, cam.cy)
+        that of the 6 segments outside it), clipped to [0, 1]. The lines must have been built at
+        the pose being scored: the contour then sits at delta = -k delta_r on each line."""
+        delta = -lines.k * lines.delta_r
         nseg = lines.seg_f.shape[1]
         pos = np.floor(delta + nseg / 2.0 + 0.5).astype(np.intp)  # first segment outside the contour
         offs = np.arange(1, 7)
@@ -569,8 +558,6 @@ class Tracker:
         rate_f = cfg.learning_rate_f if first else 1.0
         rate_b = cfg.learning_rate_b if first else 1.0
         if self.backend == "numba":
-            from . import _kernels
-
             h = self.histograms
             counts = []
             for d, sign in ((proj.d_f[ok], -1.0), (proj.d_b[ok], 1.0)):
@@ -601,13 +588,21 @@ def numba_available() -> bool:
     return True
 
 
+_kernels = None  # rbot._kernels, imported on first use of the numba backend (compiles or loads its cache)
+
+
 def _resolve_backend(backend: str) -> str:
+    global _kernels
     if backend == "auto":
-        return "numba" if numba_available() else "numpy"
+        backend = "numba" if numba_available() else "numpy"
     if backend == "numba" and not numba_available():
         raise InputError("backend='numba' needs the numba package (pip install numba); or use backend='numpy'")
     if backend not in ("numba", "numpy"):
         raise InputError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+    if backend == "numba" and _kernels is None:
+        from . import _kernels as kernels
+
+        _kernels = kernels
     return backend
 
 
