@@ -149,6 +149,8 @@ def _add_evaluate(sub):
     p.add_argument("--out", default=None, help="report folder (default ROOT/results-PRESET-stepK)")
     p.add_argument("--prediction", action="store_true", help="constant-velocity motion prediction")
     p.add_argument("--recovery", action="store_true", help="search for the object again when lost")
+    p.add_argument("--strips", action="store_true",
+                   help="also write an overlay strip (8 frames with the estimated contour) per run")
     p.add_argument("--no-resets", action="store_true",
                    help="the user's protocol: no ground-truth resets after frame 0 (counts losses and recoveries)")
     p.add_argument("--quiet", action="store_true")
@@ -183,9 +185,36 @@ def _cmd_evaluate(args) -> int:
     print(markdown_table(res))
     import numpy as np
 
+    if args.strips and args.preset != "static":
+        _write_strips(res, args.root, out, make_tracker_factory(args.preset))
+
     ms = np.concatenate([r.per_frame["ms"] for r in res if r.variant != MODELED] or [[0.0]])
     print(f"time per frame (one body): median {np.median(ms):.2f} ms, p95 {np.percentile(ms, 95):.2f} ms; report in {out}")
     return 0
+
+
+def _write_strips(results, root, out, factory):
+    """strip_<object>_<variant>.jpg: 8 evenly spaced frames with the estimated contour drawn."""
+    import numpy as np
+
+    from .dataset import RbotDataset, write_frame
+    from .evaluation import MODELED
+    from .overlay import draw_contour, image_strip, label
+
+    ds = RbotDataset(root)
+    for r in results:
+        tracker = factory(ds, r.object, r.variant)
+        templates = tracker.trackers[0].templates if r.variant == MODELED else tracker.templates
+        pf = r.per_frame
+        picks = np.linspace(0, len(pf["frame"]) - 1, 8).astype(int)
+        tiles = []
+        for k in picks:
+            i = pf["frame"][k]
+            img = ds.frame(r.object, "d_occlusion" if r.variant == MODELED else r.variant, i)
+            color = (0, 255, 0) if pf["success"][k] else (255, 0, 0)
+            img = draw_contour(img, templates, pf["T_est"][k], ds.camera, color)
+            tiles.append(label(img, f"{r.object} {r.variant} frame {i}"))
+        write_frame(Path(out) / f"strip_{r.object}_{r.variant}.jpg", image_strip(tiles, columns=4))
 
 
 def _add_demo(sub):

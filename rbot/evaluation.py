@@ -82,7 +82,7 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
     else:
         tracker.reset(frame, gt[idx[0]])
         pose = gt[idx[0]].copy()
-    et, er, ok5, ok2, ms, adds, conf, lost = [], [], [], [], [], [], [], []
+    et, er, ok5, ok2, ms, adds, conf, lost, est = [], [], [], [], [], [], [], [], []
     n_resets = 0
     recoveries = 0
     for i in idx[1:]:
@@ -97,6 +97,7 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
             res = tracker.track(frame, pose)
             pose = _pose_of(res)
         ms.append((time.perf_counter() - t0) * 1000.0)
+        est.append(pose.copy())
         conf.append(float(getattr(res, "confidence", np.nan)))
         lost.append(bool(getattr(res, "lost", False)))
         e_t, e_r = pose_errors(pose, gt[i])
@@ -134,7 +135,7 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
         resets=n_resets, recoveries=recoveries, ms_median=float(np.median(ms_a)), ms_p95=float(np.percentile(ms_a, 95)),
         add_01d=float(np.mean(adds)) if adds else float("nan"),
         per_frame={"frame": idx[1:], "translation_error_m": et, "rotation_error_deg": er, "success": ok5, "ms": ms,
-                   "confidence": conf, "lost": lost})
+                   "confidence": conf, "lost": lost, "T_est": est})
 
 
 def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 1, out_dir=None,

@@ -28,3 +28,19 @@ def test_version_and_help(capsys):
         main(["--version"])
     assert e.value.code == 0 and __version__ in capsys.readouterr().out
     assert main([]) == 2
+
+
+def test_evaluate_and_render_sequence_cli(tmp_path, capsys):
+    from conftest import osmesa_available
+
+    if not osmesa_available():
+        pytest.skip("OSMesa missing")
+    root = tmp_path / "seq"
+    assert main(["render-sequence", str(root), "--mesh", str(MESHES / "house.obj"), "--frames", "4",
+                 "--variants", "a_regular", "d_occlusion", "--procedural-background", "--quiet"]) == 0
+    assert "1 objects x 2 variants x 4 frames" in capsys.readouterr().out
+    assert main(["evaluate", str(root), "--preset", "static", "--variants", "a_regular", "--quiet",
+                 "--out", str(tmp_path / "rep")]) == 0
+    assert (tmp_path / "rep" / "report.md").exists()
+    assert main(["evaluate", str(root), "--variants", "nope"]) == 1
+    assert main(["render-sequence", str(root), "--variants", "x"]) == 1

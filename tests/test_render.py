@@ -103,3 +103,29 @@ def test_clear_error_without_osmesa(monkeypatch):
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
     with pytest.raises(RenderError, match="apt-get install libosmesa6"):
         render._import_pyrender()
+
+
+def test_textured_mesh_and_point_light(tmp_path):
+    """An OBJ + MTL + image texture renders with its texture colours; a point light lights it."""
+    from PIL import Image
+
+    from rbot.render import Light, Lighting, Renderer
+
+    box = trimesh.creation.box([0.1, 0.1, 0.1])
+    uv = np.column_stack([(box.vertices[:, 0] > 0).astype(float), (box.vertices[:, 1] > 0).astype(float)])
+    tex = np.zeros((2, 2, 3), np.uint8)
+    tex[:, 0] = (255, 0, 0)
+    tex[:, 1] = (0, 0, 255)
+    box.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.fromarray(tex))
+    box.export(tmp_path / "box.obj")
+    assert (tmp_path / "box.obj").exists() and any(tmp_path.glob("*.mtl")) and any(tmp_path.glob("*.png"))
+    body = Body.from_file(tmp_path / "box.obj", 1.0)
+    r = Renderer(CAM, [body])
+    T = _pose([0.0, 0.0, 0.5])
+    T[:3, :3] = trimesh.transformations.rotation_matrix(0.5, [1, 1, 0])[:3, :3]
+    lit = Lighting(lights=(Light(kind="point", position=(0.0, 0.0, 0.0), intensity=2.0),), ambient=(0.2, 0.2, 0.2))
+    res = r.render([T], lighting=lit)
+    px = res.rgb[res.masks[0]].astype(int)
+    assert (px[:, 0] > px[:, 2] + 30).any() and (px[:, 2] > px[:, 0] + 30).any()  # both texture colours
+    dark = r.render([T], lighting=Lighting(lights=(Light(kind="point", intensity=0.0),), ambient=(0.0, 0.0, 0.0)))
+    assert dark.rgb[dark.masks[0]].mean() < px.mean() / 3
