@@ -297,8 +297,10 @@ def _add_track(sub):
     p.add_argument("--overlay", default=None, help="write an overlay video (e.g. out.mp4)")
     p.add_argument("--show-confidence", action="store_true", help="print the confidence on the overlay")
     p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg"])
-    p.add_argument("--prediction", action="store_true", help="constant-velocity motion prediction")
-    p.add_argument("--recovery", action="store_true", help="search for a lost body again")
+    p.add_argument("--no-prediction", action="store_true",
+                   help="start each frame from the last pose (default: constant-velocity prediction)")
+    p.add_argument("--no-recovery", action="store_true",
+                   help="do not search for a lost body (default: search around the last good pose)")
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--n-divides", type=int, default=4, help="template views: 10 * 4^n + 2 (cached on disk)")
     p.add_argument("--quiet", action="store_true")
@@ -322,7 +324,7 @@ def _cmd_track(args) -> int:
     cam = read_camera_file(args.camera)
     poses = [read_pose_file(p, args.pose_unit) for p in args.init_pose]
     bodies = [Body.from_file(m, args.unit) for m in args.mesh]
-    cfg = PRESETS[args.preset](motion_prediction=args.prediction, recovery=args.recovery)
+    cfg = PRESETS[args.preset](motion_prediction=not args.no_prediction, recovery=not args.no_recovery)
     tcfg = TemplateConfig(n_divides=args.n_divides)
     templates = [load_or_generate(b, tcfg, default_cache_path(b, tcfg), progress=not args.quiet) for b in bodies]
     tracker = Tracker(templates[0], cam, cfg) if len(bodies) == 1 else MultiTracker(bodies, templates, cam, cfg)

@@ -610,7 +610,8 @@ class MultiTracker:
     """Tracks several bodies in the same frames. Each body keeps its own colour model; a line of
     one body is dropped when its centre (or a point occlusion_dilation_px away, 5-point cross) is
     covered by another body nearer the camera, found by ray casting the other bodies' meshes at
-    their current poses (embree; no rendering)."""
+    their current poses (embree; no rendering). Motion prediction works per body; the recovery
+    search is single-body only (Tracker)."""
 
     def __init__(self, bodies, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig()):
         if len(bodies) != len(templates) or not bodies:
@@ -672,10 +673,14 @@ class MultiTracker:
             raise InputError(f"expected {self.n_bodies} poses, got {len(poses)}")
         check_frame(frame, self.intrinsics)
         T0 = [check_pose(T, f"poses[{k}]") for k, T in enumerate(poses)]
-        self._poses = list(T0)
+        start = [tr.motion.predict(T) if tr.config.motion_prediction else T for tr, T in zip(self.trackers, T0)]
+        self._poses = list(start)
         for tr in self.trackers:
             tr.stage_ms = {}
-        results = [tr._begin(frame, T) for tr, T in zip(self.trackers, T0)]
+        results = [tr._begin(frame, T) for tr, T in zip(self.trackers, start)]
+        for k, r in enumerate(results):
+            if r is not None:
+                r.T_camera_body = T0[k]
         active = [k for k in range(self.n_bodies) if results[k] is None]
         for k, tr in enumerate(self.trackers):
             tr.occlusion = self._occlusion_for(k)
@@ -691,6 +696,8 @@ class MultiTracker:
         finally:
             for tr in self.trackers:
                 tr.occlusion = None
+        for tr, r in zip(self.trackers, results):
+            tr._after(r)  # motion model and last good pose (recovery is single-body only)
         return results
 
 
