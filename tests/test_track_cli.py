@@ -68,3 +68,36 @@ def test_track_errors(tmp_path, capsys):
     rc = main(["track", str(tmp_path / "none.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
                str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "a.json"), "--init-pose", str(tmp_path / "b.json")])
     assert rc == 1 and "one pose per mesh" in capsys.readouterr().err
+
+
+@requires_render
+def test_track_two_bodies_from_an_image_folder(tmp_path):
+    from rbot import Body
+    from rbot.dataset import write_frame
+    from rbot.render import Renderer
+    from rbot.sequence import MovingBackground, random_trajectory
+
+    names = ["house", "lbracket"]
+    bodies = [Body.from_file(MESHES / f"{n}.obj", 1.0) for n in names]
+    trajs = [random_trajectory(6, seed=7 + k, diameter=0.5, intrinsics=CAM, border_fraction=0.0) for k in range(2)]
+    trajs[0][:, 0, 3] -= 0.08
+    trajs[1][:, 0, 3] += 0.08
+    r = Renderer(CAM, bodies)
+    bg = MovingBackground(CAM, 6, seed=7, photo=False)
+    (tmp_path / "frames").mkdir()
+    for i in range(6):
+        write_frame(tmp_path / "frames" / f"{i:04d}.png", r.render([trajs[0][i], trajs[1][i]], background=bg.frame(i),
+                                                                masks=False).rgb)
+    write_camera_file(tmp_path / "cam.json", CAM)
+    args = ["track", str(tmp_path / "frames"), "--unit", "m", "--camera", str(tmp_path / "cam.json"),
+            "--out", str(tmp_path / "out"), "--n-divides", "3", "--quiet"]
+    for k, n in enumerate(names):
+        write_pose_file(tmp_path / f"{n}.json", trajs[k][0])
+        args += ["--mesh", str(MESHES / f"{n}.obj"), "--init-pose", str(tmp_path / f"{n}.json")]
+    assert main(args) == 0
+    rows = [json.loads(line) for line in (tmp_path / "out" / "poses.jsonl").read_text().splitlines()]
+    assert len(rows) == 12 and {r["body"] for r in rows} == set(names)
+    for r in rows:
+        T_gt = trajs[names.index(r["body"])][r["frame"]]
+        et, er = pose_errors(np.array(r["T_camera_body"]), T_gt)
+        assert et < 0.02 and er < 5.0
