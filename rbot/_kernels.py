@@ -14,7 +14,7 @@ _EPS_P = 1e-4
 @njit(cache=True, nogil=True)
 def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R, t, fx, fy, cx, cy,
                 scale, n_seg, h_f, D, var_min, min_cont, occl_keep,
-                out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_logp, out_segf, out_xc):
+                out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_prob, out_segf, out_xc):
     """Valid correspondence lines at pose (R, t) and `scale`; fills the out_ arrays, returns the count.
     occl_keep (M,) bool: lines allowed by the occlusion test (all True for one body)."""
     H, W = frame.shape[0], frame.shape[1]
@@ -27,7 +27,7 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
     seg = np.empty(n_seg)
     us = np.empty(L, np.int64)
     vs = np.empty(L, np.int64)
-    logp = np.empty(D)
+    prob = np.empty(D)
     for m in range(M):
         x = R[0, 0] * points[m, 0] + R[0, 1] * points[m, 1] + R[0, 2] * points[m, 2] + t[0]
         y = R[1, 0] * points[m, 0] + R[1, 1] * points[m, 1] + R[1, 2] * points[m, 2] + t[1]
@@ -103,13 +103,13 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
             for i in range(Lf):
                 p = seg[d + i]
                 acc *= p * h_f[i] + (1.0 - p) * (1.0 - h_f[i])
-            logp[d] = acc
+            prob[d] = acc
             tot += acc
         mean = 0.0
         sq = 0.0
         for d in range(D):
-            p = logp[d] / tot
-            logp[d] = np.log(p)
+            p = prob[d] / tot
+            prob[d] = p
             r = d - (D - 1) / 2.0
             mean += p * r
             sq += p * r * r
@@ -124,7 +124,7 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
         out_mean[count] = mean
         out_var[count] = max(var, var_min)
         for d in range(D):
-            out_logp[count, d] = logp[d]
+            out_prob[count, d] = prob[d]
         for s in range(n_seg):
             out_segf[count, s] = seg[s]
         out_xc[count, 0] = x
@@ -193,10 +193,10 @@ def _apply_update(T, theta):
 
 
 @njit(cache=True, nogil=True)
-def newton_updates(T, points, idx, c, n, k, dr, mean, var, logp, count, weight, fx, fy, cx, cy,
+def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, fx, fy, cx, cy,
                    n_update, n_global, learning_rate, lam_r, lam_t, min_valid):
     """The Newton steps of one correspondence iteration; returns (T, steps taken)."""
-    D = logp.shape[1]
+    D = prob.shape[1]
     steps = 0
     J = np.empty(6)
     for j in range(n_update):
@@ -223,7 +223,7 @@ def newton_updates(T, points, idx, c, n, k, dr, mean, var, logp, count, weight, 
                 lo = hi - 1
                 if lo < 0 or hi >= D:
                     continue
-                dl = learning_rate * (logp[q, hi] - logp[q, lo]) / var[q]
+                dl = learning_rate * (np.log(prob[q, hi]) - np.log(prob[q, lo])) / var[q]
             kept += 1
             a0 = kk * nu * fx * iz
             a1 = kk * nv * fy * iz
@@ -265,30 +265,47 @@ def newton_updates(T, points, idx, c, n, k, dr, mean, var, logp, count, weight, 
 
 
 @njit(cache=True, nogil=True)
-def histogram_counts(frame, shift, nbins, c, n, dist_px, sign, lu, lc, counts):
-    """Add the colour bins of the pixels sampled along each line to `counts` (nbins**3,):
-    from c + sign (lu + s) n, s = 0 .. min(round(dist - 2 lu), lc) - 1, inside the image."""
+def histogram_counts(frame, shift, nbins, points, normals_b, d_f, d_b, R, t, fx, fy, cx, cy, lu, lc,
+                     counts_f, counts_b):
+    """Add to counts_f / counts_b (nbins**3,) the colour bins of the pixels sampled along each
+    template point's normal at pose (R, t): c -+ (lu + s) n, s = 0 .. min(round(d fx / z - 2 lu), lc) - 1
+    for the foreground (d_f, inwards) and background (d_b, outwards) sides, inside the image."""
     H, W = frame.shape[0], frame.shape[1]
     n_steps = np.int64(np.ceil(lc))
-    total = 0
-    for m in range(c.shape[0]):
-        d = dist_px[m]
-        cnt = np.floor(min(d - 2.0 * lu, lc) + 0.5) if np.isfinite(d) else np.floor(lc + 0.5)
-        for s in range(n_steps):
-            if s >= cnt:
-                break
-            u = np.floor(c[m, 0] + sign * (lu + s) * n[m, 0] + 0.5)
-            v = np.floor(c[m, 1] + sign * (lu + s) * n[m, 1] + 0.5)
-            if u < 0 or u >= W or v < 0 or v >= H:
-                continue
-            ui = np.int64(u)
-            vi = np.int64(v)
-            r = np.int64(frame[vi, ui, 0] >> shift)
-            g = np.int64(frame[vi, ui, 1] >> shift)
-            b = np.int64(frame[vi, ui, 2] >> shift)
-            counts[(r * nbins + g) * nbins + b] += 1.0
-            total += 1
-    return total
+    for m in range(points.shape[0]):
+        x = R[0, 0] * points[m, 0] + R[0, 1] * points[m, 1] + R[0, 2] * points[m, 2] + t[0]
+        y = R[1, 0] * points[m, 0] + R[1, 1] * points[m, 1] + R[1, 2] * points[m, 2] + t[1]
+        z = R[2, 0] * points[m, 0] + R[2, 1] * points[m, 1] + R[2, 2] * points[m, 2] + t[2]
+        if not z > 1e-3:
+            continue
+        nu = R[0, 0] * normals_b[m, 0] + R[0, 1] * normals_b[m, 1] + R[0, 2] * normals_b[m, 2]
+        nv = R[1, 0] * normals_b[m, 0] + R[1, 1] * normals_b[m, 1] + R[1, 2] * normals_b[m, 2]
+        norm = np.sqrt(nu * nu + nv * nv)
+        if not norm > 1e-6:
+            continue
+        nu /= norm
+        nv /= norm
+        cu = fx * x / z + cx
+        cv = fy * y / z + cy
+        fpx = fx / z
+        for side in range(2):
+            d = d_f[m] if side == 0 else d_b[m]
+            sign = -1.0 if side == 0 else 1.0
+            counts = counts_f if side == 0 else counts_b
+            cnt = np.floor(min(d * fpx - 2.0 * lu, lc) + 0.5) if np.isfinite(d) else np.floor(lc + 0.5)
+            for s in range(n_steps):
+                if s >= cnt:
+                    break
+                u = np.floor(cu + sign * (lu + s) * nu + 0.5)
+                v = np.floor(cv + sign * (lu + s) * nv + 0.5)
+                if u < 0 or u >= W or v < 0 or v >= H:
+                    continue
+                ui = np.int64(u)
+                vi = np.int64(v)
+                r = np.int64(frame[vi, ui, 0] >> shift)
+                g = np.int64(frame[vi, ui, 1] >> shift)
+                b = np.int64(frame[vi, ui, 2] >> shift)
+                counts[(r * nbins + g) * nbins + b] += 1.0
 
 
 @njit(cache=True, nogil=True)

@@ -30,7 +30,7 @@ class Lines:
     points_body (M, 3) model points; center (M, 2) projected contour point c; normal (M, 2) unit
     image normal; k (M,) px -> segment factor |n_major| / scale; delta_r (M,) px offset of the
     discrete line centre along n; mean, variance (M,) of the contour location (segments, relative
-    to the discrete centre); log_p (M, D) log distribution; seg_f (M, n_segments) P_f per segment.
+    to the discrete centre); prob (M, D) the distribution; seg_f (M, n_segments) P_f per segment.
     """
 
     points_body: np.ndarray
@@ -40,7 +40,7 @@ class Lines:
     delta_r: np.ndarray
     mean: np.ndarray
     variance: np.ndarray
-    log_p: np.ndarray
+    prob: np.ndarray
     seg_f: np.ndarray
     scale: int
 

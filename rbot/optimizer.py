@@ -37,7 +37,7 @@ def local_derivative(lines, delta: np.ndarray, learning_rate: float):
     """Finite-difference slope of the log distribution between the bins bracketing delta, times the
     learning rate, over the variance; lines whose delta falls outside the distribution are dropped.
     Returns (derivative (M,), keep mask (M,))."""
-    D = lines.log_p.shape[1]
+    D = lines.prob.shape[1]
     c = delta + (D - 1) / 2.0
     hi = np.floor(c).astype(np.intp) + 1
     lo = hi - 1
@@ -45,7 +45,7 @@ def local_derivative(lines, delta: np.ndarray, learning_rate: float):
     hi_c = np.clip(hi, 0, D - 1)
     lo_c = np.clip(lo, 0, D - 1)
     rows = np.arange(len(delta))
-    d = learning_rate * (lines.log_p[rows, hi_c] - lines.log_p[rows, lo_c]) / lines.variance
+    d = learning_rate * (np.log(lines.prob[rows, hi_c]) - np.log(lines.prob[rows, lo_c])) / lines.variance
     return np.where(keep, d, 0.0), keep
 
 

@@ -189,8 +189,8 @@ class _Projection:
 
     __slots__ = ("view", "points", "Xc", "z", "center", "normal", "d_f", "d_b", "ok")
 
-    def __init__(self, templates, T, n_lines, cam: Intrinsics):
-        self.view = templates.closest_view(T)
+    def __init__(self, templates, T, n_lines, cam: Intrinsics, view=None):
+        self.view = templates.closest_view(T) if view is None else view
         R, t = T[:3, :3], T[:3, 3]
         self.points = templates.centers64[self.view, :n_lines]
         self.Xc = self.points @ R.T + t
@@ -279,7 +279,7 @@ class Tracker:
             check_frame(frame, self.intrinsics)
             T = check_pose(T_camera_body)
             if T[2, 3] > 0:
-                self._update_histograms(frame, _Projection(self.templates, T, self.config.n_lines, self.intrinsics))
+                self._update_histograms(frame, T)
                 self._last_good = T
                 if self.config.motion_prediction:
                     self.motion.update(T, 1.0)
@@ -297,14 +297,14 @@ class Tracker:
             self._after(early)
             return early
         T, n_iter = self._iterate(frame, T0, range(cfg.n_corr_iterations))
-        res, proj = self._evaluate(frame, T_given, T, n_iter)
+        res, T_final = self._evaluate(frame, T_given, T, n_iter)
         if cfg.recovery and res.lost and self._last_good is not None:
             t0 = self._tic()
-            res, proj = self._recover(frame, T_given, res, proj)
+            res, T_final = self._recover(frame, T_given, res, T_final)
             self._toc("recovery", t0)
-        if proj is not None and not (cfg.recovery and res.lost):
+        if T_final is not None and not (cfg.recovery and res.lost):
             t0 = self._tic()
-            self._update_histograms(frame, proj)
+            self._update_histograms(frame, T_final)
             self._toc("colour_model", t0)
         res.timings_ms = dict(self.stage_ms)
         self._after(res)
@@ -352,7 +352,7 @@ class Tracker:
         order = [0, 6, 2, 8, 1, 7, 3, 9, 4, 10, 5, 11]  # interleave rotations and shifts
         return [out[k] for k in order][: self.config.recovery_max_hypotheses]
 
-    def _recover(self, frame, T_given, res, proj):
+    def _recover(self, frame, T_given, res, T_res):
         """Refine each hypothesis with the three coarse correspondence iterations, keep the most
         confident, finish it with the fine ones; accept it only if it is no longer lost."""
         cfg = self.config
@@ -364,11 +364,11 @@ class Tracker:
             if r.confidence > best_conf and r.n_valid_lines >= cfg.min_valid_lines:
                 best_T, best_conf = T, r.confidence
         if best_T is None:
-            return res, proj
+            return res, T_res
         T, n = self._iterate(frame, best_T, range(len(coarse), cfg.n_corr_iterations))
         r, p = self._evaluate(frame, T_given, T, res.n_iterations + n)
         if r.lost or r.confidence <= res.confidence:
-            return res, proj
+            return res, T_res
         r.recovered = True
         return r, p
 
@@ -377,33 +377,33 @@ class Tracker:
         if T0[2, 3] <= 0:
             return TrackResult(T0, 0, 0.0, True, 0)
         if not self.histograms.initialized:
-            self._update_histograms(frame, _Projection(self.templates, T0, self.config.n_lines, self.intrinsics))
+            self._update_histograms(frame, T0)
             if not self.histograms.initialized:
                 return TrackResult(T0, 0, 0.0, True, 0)
         return None
 
     def _evaluate(self, frame, T0, T, n_iter):
-        """(TrackResult, projection at the final pose) with confidence and line count there;
-        the result carries T0 and lost=True when too few lines remain."""
+        """(TrackResult, final pose or None) with confidence and line count at the final pose; the
+        result carries T0, lost=True and None when too few lines remain."""
         t0 = self._tic()
         T = T.copy()
         T[:3, :3] = orthonormalize(T[:3, :3])  # remove round-off drift of the 14 updates
-        proj = _Projection(self.templates, T, self.config.n_lines, self.intrinsics)
-        lines = self._lines(frame, T, 1, proj)
+        view = self.templates.closest_view(T)
+        lines = self._lines(frame, T, 1, view)
         n_valid = 0 if lines is None else len(lines)
         if n_valid < self.config.min_valid_lines:
             self._toc("confidence", t0)
-            return TrackResult(T0, n_valid, 0.0, True, n_iter, proj.view), None
+            return TrackResult(T0, n_valid, 0.0, True, n_iter, view), None
         confidence = self._confidence(lines)
         self._toc("confidence", t0)
-        return TrackResult(T, n_valid, confidence, confidence < self.config.lost_threshold, n_iter, proj.view), proj
+        return TrackResult(T, n_valid, confidence, confidence < self.config.lost_threshold, n_iter, view), T
 
     def _finish(self, frame, T0, T, n_iter) -> TrackResult:
         """_evaluate, then the once-per-frame histogram update (used by MultiTracker)."""
-        res, proj = self._evaluate(frame, T0, T, n_iter)
-        if proj is not None:
+        res, T_final = self._evaluate(frame, T0, T, n_iter)
+        if T_final is not None:
             t0 = self._tic()
-            self._update_histograms(frame, proj)
+            self._update_histograms(frame, T_final)
             self._toc("colour_model", t0)
         res.timings_ms = dict(self.stage_ms)
         return res
@@ -435,7 +435,7 @@ class Tracker:
             idx = np.arange(len(lines))
             return _kernels.newton_updates(
                 T, lines.points_body, idx, lines.center, lines.normal, lines.k, lines.delta_r, lines.mean,
-                lines.variance, lines.log_p, len(lines), weight, cam.fx, cam.fy, cam.cx, cam.cy,
+                lines.variance, lines.prob, len(lines), weight, cam.fx, cam.fy, cam.cx, cam.cy,
                 cfg.n_update_iterations, cfg.n_global_iterations, cfg.learning_rate, cfg.tikhonov_rotation,
                 cfg.tikhonov_translation, cfg.min_valid_lines)
         n = 0
@@ -461,16 +461,16 @@ class Tracker:
             n += 1
         return T, n
 
-    def _lines(self, frame, T, scale, proj=None):
-        """Valid correspondence lines at pose T and the given scale, or None."""
+    def _lines(self, frame, T, scale, view=None):
+        """Valid correspondence lines at pose T and the given scale, or None (view: the closest
+        template view at T when the caller has it)."""
         cfg = self.config
         cam = self.intrinsics
-        if self.backend == "numba" and proj is None and self.occlusion is None:
-            view = self.templates.closest_view(T)
-            keep = self._all_true(cfg.n_lines)
-            return self._lines_numba(frame, T, scale, view, keep)
-        if proj is None:
-            proj = _Projection(self.templates, T, cfg.n_lines, cam)
+        if self.backend == "numba" and self.occlusion is None:
+            if view is None:
+                view = self.templates.closest_view(T)
+            return self._lines_numba(frame, T, scale, view, self._all_true(cfg.n_lines))
+        proj = _Projection(self.templates, T, cfg.n_lines, cam, view)
         ok = proj.ok.copy()
         z = np.where(ok, proj.z, 1.0)
         ok &= np.minimum(proj.d_f, proj.d_b) * cam.fx / (z * scale) >= cfg.min_continuous_distance
@@ -500,7 +500,7 @@ class Tracker:
         logp = distributions(seg_f, self._h_f, cfg.distribution_length)
         mean, var = moments(logp, self._var_min)
         return Lines(points_body=proj.points[sel], center=c[sel], normal=proj.normal[sel], k=k, delta_r=delta_r,
-                     mean=mean, variance=var, log_p=logp, seg_f=seg_f, scale=scale)
+                     mean=mean, variance=var, prob=np.exp(logp), seg_f=seg_f, scale=scale)
 
     def _all_true(self, n):
         if getattr(self, "_true", None) is None or len(self._true) != n:
@@ -525,9 +525,9 @@ class Tracker:
             self._h_f, D, self._var_min, cfg.min_continuous_distance, keep, *buf)
         if count == 0:
             return None
-        idx, c, n, k, dr, mean, var, logp, segf, _ = (b[:count] for b in buf)
+        idx, c, n, k, dr, mean, var, prob, segf, _ = (b[:count] for b in buf)
         return Lines(points_body=points[idx], center=c, normal=n, k=k, delta_r=dr, mean=mean, variance=var,
-                     log_p=logp, seg_f=segf, scale=scale)
+                     prob=prob, seg_f=segf, scale=scale)
 
     def _confidence(self, lines: Lines) -> float:
         """Mean over lines of (foreground probability of the 6 segments inside the contour minus
@@ -543,32 +543,35 @@ class Tracker:
         contrast = lines.seg_f[rows, inner].mean(axis=1) - lines.seg_f[rows, outer].mean(axis=1)
         return float(np.clip(contrast.mean(), 0.0, 1.0))
 
-    def _update_histograms(self, frame, proj: _Projection) -> bool:
-        """Sample fg / bg pixels along the contour normals at the projection and update the model."""
+    def _update_histograms(self, frame, T) -> bool:
+        """Sample fg / bg pixels along the contour normals of the closest view at pose T and
+        update the colour model (rate 1 when it is not initialised yet)."""
         cfg = self.config
         cam = self.intrinsics
+        lu, lc = cfg.unconsidered_line_length, cfg.considered_line_length
+        h = self.histograms
+        first = h.initialized
+        rate_f = cfg.learning_rate_f if first else 1.0
+        rate_b = cfg.learning_rate_b if first else 1.0
+        view = self.templates.closest_view(T)
+        if self.backend == "numba":
+            t, M = self.templates, cfg.n_lines
+            counts_f = np.zeros(h.n_bins**3)
+            counts_b = np.zeros(h.n_bins**3)
+            _kernels.histogram_counts(frame, h.shift, h.n_bins, t.centers64[view, :M], t.normals64[view, :M],
+                                      t.fg_distances64[view, :M], t.bg_distances64[view, :M], T[:3, :3], T[:3, 3],
+                                      cam.fx, cam.fy, cam.cx, cam.cy, lu, lc, counts_f, counts_b)
+            if _kernels.update_histograms(h.fg, h.bg, h.posterior_f, counts_f, counts_b, rate_f, rate_b, not first):
+                h.initialized = True
+                return True
+            return False
+        proj = _Projection(self.templates, T, cfg.n_lines, cam, view)
         ok = proj.ok
         if not ok.any():
             return False
         c, n = proj.center[ok], proj.normal[ok]
         fpx = cam.fx / proj.z[ok]
-        lu, lc = cfg.unconsidered_line_length, cfg.considered_line_length
         steps = np.arange(int(np.ceil(lc)))
-        first = self.histograms.initialized
-        rate_f = cfg.learning_rate_f if first else 1.0
-        rate_b = cfg.learning_rate_b if first else 1.0
-        if self.backend == "numba":
-            h = self.histograms
-            counts = []
-            for d, sign in ((proj.d_f[ok], -1.0), (proj.d_b[ok], 1.0)):
-                cnt = np.zeros(h.n_bins**3)
-                _kernels.histogram_counts(frame, h.shift, h.n_bins, c, n, d * fpx, sign, lu, lc, cnt)
-                counts.append(cnt)
-            if _kernels.update_histograms(h.fg, h.bg, h.posterior_f, counts[0], counts[1], rate_f, rate_b,
-                                          not first):
-                h.initialized = True
-                return True
-            return False
         out = []
         for d, sign in ((proj.d_f[ok], -1.0), (proj.d_b[ok], 1.0)):
             count = np.floor(np.minimum(np.where(np.isfinite(d), d * fpx, np.inf) - 2 * lu, lc) + 0.5)
@@ -577,7 +580,7 @@ class Tracker:
             v = np.floor(pos[..., 1] + 0.5).astype(np.intp)
             m = (steps[None, :] < count[:, None]) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
             out.append(frame[v[m], u[m]])
-        return self.histograms.update(out[0], out[1], rate_f, rate_b)
+        return h.update(out[0], out[1], rate_f, rate_b)
 
 
 def numba_available() -> bool:

@@ -30,7 +30,7 @@ def _synthetic_lines(rng, m=60):
     k = np.maximum(np.abs(n).max(axis=1), 0.71) / 2.0
     logp = np.log(np.full((m, 12), 1 / 12))
     return T, Lines(points_body=pts, center=c, normal=n, k=k, delta_r=rng.uniform(-0.5, 0.5, m),
-                    mean=rng.normal(0, 1.5, m), variance=rng.uniform(0.6, 3.0, m), log_p=logp,
+                    mean=rng.normal(0, 1.5, m), variance=rng.uniform(0.6, 3.0, m), prob=np.exp(logp),
                     seg_f=np.zeros((m, 19)), scale=2)
 
 
@@ -161,7 +161,7 @@ def test_numba_and_numpy_paths_agree(scene, rng, preset):
         out[backend] = (lines, res, tr.histograms.fg.copy())
     (la, ra, ha), (lb, rb, hb) = out["numpy"], out["numba"]
     assert len(la) == len(lb)
-    for f in ("center", "normal", "k", "delta_r", "mean", "variance", "log_p", "seg_f"):
+    for f in ("center", "normal", "k", "delta_r", "mean", "variance", "prob", "seg_f"):
         assert np.allclose(getattr(la, f), getattr(lb, f), rtol=1e-9, atol=1e-9), f
     for a, b in zip(ra, rb):
         assert np.allclose(a.T_camera_body, b.T_camera_body, atol=1e-9)
