@@ -11,7 +11,7 @@ from numba import njit
 _EPS_P = 1e-4
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R, t, fx, fy, cx, cy,
                 scale, n_seg, h_f, D, var_min, min_cont, occl_keep,
                 out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_prob, out_segf, out_xc):
@@ -134,7 +134,7 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
     return count
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _solve6(A, b):
     """Gaussian elimination with partial pivoting; returns (x, ok)."""
     n = 6
@@ -173,7 +173,7 @@ def _solve6(A, b):
     return x, True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _apply_update(T, theta):
     wx, wy, wz = theta[0], theta[1], theta[2]
     th2 = wx * wx + wy * wy + wz * wz
@@ -192,7 +192,7 @@ def _apply_update(T, theta):
     return T @ D
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, fx, fy, cx, cy,
                    n_update, n_global, learning_rate, lam_r, lam_t, min_valid):
     """The Newton steps of one correspondence iteration; returns (T, steps taken)."""
@@ -264,7 +264,7 @@ def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, 
     return T, steps
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def histogram_counts(frame, shift, nbins, points, normals_b, d_f, d_b, R, t, fx, fy, cx, cy, lu, lc,
                      counts_f, counts_b):
     """Add to counts_f / counts_b (nbins**3,) the colour bins of the pixels sampled along each
@@ -308,7 +308,7 @@ def histogram_counts(frame, shift, nbins, points, normals_b, d_f, d_b, R, t, fx,
                 counts[(r * nbins + g) * nbins + b] += 1.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def update_histograms(fg, bg, posterior_f, fg_counts, bg_counts, rate_f, rate_b, replace):
     """H <- (1 - rate) H + rate C / sum(C) for both sides and p_f = H_f / (H_f + H_b) (0.5 if empty).
     Returns False (and changes nothing) when a side has no pixel."""
@@ -324,3 +324,63 @@ def update_histograms(fg, bg, posterior_f, fg_counts, bg_counts, rate_f, rate_b,
         s = fg[i] + bg[i]
         posterior_f[i] = fg[i] / s if s > 0 else 0.5
     return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def closest_view(orientations, R, t):
+    """Index of the view whose direction best matches R^T t (the body seen from the camera)."""
+    o0 = R[0, 0] * t[0] + R[1, 0] * t[1] + R[2, 0] * t[2]
+    o1 = R[0, 1] * t[0] + R[1, 1] * t[1] + R[2, 1] * t[2]
+    o2 = R[0, 2] * t[0] + R[1, 2] * t[1] + R[2, 2] * t[2]
+    best = -1e300
+    arg = 0
+    for v in range(orientations.shape[0]):
+        s = orientations[v, 0] * o0 + orientations[v, 1] * o1 + orientations[v, 2] * o2
+        if s > best:
+            best = s
+            arg = v
+    return arg
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
+                     fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
+                     sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid):
+    """All correspondence iterations of one frame for one body (no occlusion): closest view,
+    lines and distributions (build_lines), Newton steps (newton_updates). Returns (T, steps)."""
+    keep = np.ones(n_lines, dtype=np.bool_)
+    out_idx = np.empty(n_lines, np.int64)
+    out_c = np.empty((n_lines, 2))
+    out_n = np.empty((n_lines, 2))
+    out_k = np.empty(n_lines)
+    out_dr = np.empty(n_lines)
+    out_mean = np.empty(n_lines)
+    out_var = np.empty(n_lines)
+    out_prob = np.empty((n_lines, D))
+    out_segf = np.empty((n_lines, n_seg))
+    out_xc = np.empty((n_lines, 3))
+    weight = np.empty(n_lines)
+    steps = 0
+    for i in range(n_corr):
+        scale = scales[i] if i < scales.shape[0] else scales[scales.shape[0] - 1]
+        R = T[:3, :3].copy()
+        t = T[:3, 3].copy()
+        v = closest_view(orientations, R, t)
+        count = build_lines(frame, posterior_f, shift, nbins, centers[v, :n_lines], normals[v, :n_lines],
+                            d_f[v, :n_lines], d_b[v, :n_lines], R, t, fx, fy, cx, cy, scale, n_seg, h_f, D,
+                            var_min, min_cont, keep, out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var,
+                            out_prob, out_segf, out_xc)
+        if count < min_valid:
+            continue
+        if sds.shape[0] > 0:
+            sd = sds[i] if i < sds.shape[0] else sds[sds.shape[0] - 1]
+            for q in range(count):
+                weight[q] = var_min / (out_k[q] * out_k[q] * sd * sd)
+        else:
+            for q in range(count):
+                weight[q] = 1.0
+        T, n = newton_updates(T, centers[v, :n_lines], out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var,
+                              out_prob, count, weight, fx, fy, cx, cy, n_update, n_global, learning_rate, lam_r,
+                              lam_t, min_valid)
+        steps += n
+    return T, steps

@@ -145,6 +145,7 @@ def _add_evaluate(sub):
     p.add_argument("--variants", nargs="+", default=None,
                    help="a_regular b_dynamiclight c_noisy d_occlusion d_occlusion_modeled (default: all)")
     p.add_argument("--frame-step", type=int, default=1)
+    p.add_argument("--max-frames", type=int, default=None, help="score only frames 1..N of each sequence")
     p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg", "static"])
     p.add_argument("--out", default=None, help="report folder (default ROOT/results-PRESET-stepK)")
     p.add_argument("--prediction", action="store_true", help="constant-velocity motion prediction")
@@ -181,7 +182,7 @@ def _cmd_evaluate(args) -> int:
     label += ", no resets" if args.no_resets else ", RBOT protocol"
     res = evaluate(make_tracker_factory(args.preset, progress=not args.quiet, **overrides), args.root, args.objects,
                    variants, args.frame_step, out_dir=out, progress=not args.quiet, label=label,
-                   resets=not args.no_resets)
+                   resets=not args.no_resets, max_frames=args.max_frames)
     print(markdown_table(res))
     import numpy as np
 

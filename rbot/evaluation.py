@@ -64,7 +64,7 @@ class RunResult:
 
 def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_step: int = 1,
                  vertices: np.ndarray | None = None, diameter: float | None = None, progress=None,
-                 resets: bool = True) -> RunResult:
+                 resets: bool = True, max_frames: int | None = None) -> RunResult:
     """Run the RBOT protocol on one object x variant (variant MODELED tracks the occluder too).
 
     resets=False is the user's protocol: no ground-truth resets after frame 0; `resets` in the
@@ -73,7 +73,8 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
     img_variant = "d_occlusion" if modeled else variant
     gt = dataset.poses_first
     gt2 = dataset.poses_second
-    idx = list(range(0, dataset.n_frames, frame_step))
+    n_frames = dataset.n_frames if max_frames is None else min(dataset.n_frames, max_frames + 1)
+    idx = list(range(0, n_frames, frame_step))
     dataset.check_frames(obj, img_variant, idx)
     frame = dataset.frame(obj, img_variant, idx[0])
     if modeled:
@@ -139,7 +140,8 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
 
 
 def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 1, out_dir=None,
-             make_vertices=None, progress: bool = True, label: str = "tracker", resets: bool = True) -> list[RunResult]:
+             make_vertices=None, progress: bool = True, label: str = "tracker", resets: bool = True,
+             max_frames: int | None = None) -> list[RunResult]:
     """Run `make_tracker(dataset, obj, variant)` over objects x variants and write the report.
 
     variants may include MODELED ('d_occlusion_modeled'); the factory then returns a two-body tracker.
@@ -147,7 +149,7 @@ def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 
     ds = RbotDataset(root)
     objects = list(objects) if objects else ds.objects
     variants = list(variants) if variants else list(VARIANTS)
-    n_per = len(range(0, ds.n_frames, frame_step)) - 1
+    n_per = len(range(0, ds.n_frames if max_frames is None else min(ds.n_frames, max_frames + 1), frame_step)) - 1
     bar = None
     if progress:
         from tqdm import tqdm
@@ -160,7 +162,8 @@ def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 
             verts, diam = make_vertices(ds, obj)
         for v in variants:
             tracker = make_tracker(ds, obj, v)
-            results.append(run_sequence(tracker, ds, obj, v, frame_step, verts, diam, progress=bar, resets=resets))
+            results.append(run_sequence(tracker, ds, obj, v, frame_step, verts, diam, progress=bar, resets=resets,
+                                        max_frames=max_frames))
     if bar is not None:
         bar.close()
     if out_dir is not None:

@@ -32,7 +32,7 @@ FORMAT_VERSION = 1
 # Geometry of the contour probes, in pixels of the image_size-wide view.
 _CHORD_HALF = 3.0        # chord ends +-3 px along the tangent (the reference's 7-px window)
 _BRACKET = 3.0           # bisection bracket +-3 px along the first normal estimate
-_BISECT_CHORD = 5        # -> 6 px / 2^5 = 0.19 px per chord end, ~2 deg on the normal (the reference: integer pixels, ~9 deg)
+_BISECT_CHORD = 6        # -> 6 px / 2^6 = 0.09 px per chord end, ~0.9 deg on the normal (5 steps measurably worsened tracking)
 _ACCEPT_EPS = (0.25, 0.5)
 _MIN_CHORD = 3.0
 _MARCH_STEPS_PER_DIAMETER = 96   # first step of the distance march; steps then grow (see _march)

@@ -232,6 +232,8 @@ class Tracker:
         self.histograms = ColorHistograms(config.n_bins)
         self._h_f = step_function(config.function_length, config.function_amplitude, config.function_slope)
         self._var_min = min_variance(config.function_amplitude, config.function_slope)
+        self._scales = np.asarray(config.scales, dtype=np.int64)
+        self._sds = np.asarray(config.standard_deviations, dtype=np.float64)
         self.occlusion = None  # callable(center (M,2), Xc (M,3)) -> keep mask, set by MultiTracker
         self.profile = False  # True: TrackResult.timings_ms gets per-stage times (benchmarks)
         self.stage_ms: dict = {}
@@ -296,13 +298,16 @@ class Tracker:
             early.T_camera_body = T_given
             self._after(early)
             return early
-        T, n_iter = self._iterate(frame, T0, range(cfg.n_corr_iterations))
+        if self.backend == "numba" and self.occlusion is None and not self.profile:
+            T, n_iter = self._iterate_compiled(frame, T0, cfg.n_corr_iterations)
+        else:
+            T, n_iter = self._iterate(frame, T0, range(cfg.n_corr_iterations))
         res, T_final = self._evaluate(frame, T_given, T, n_iter)
         if cfg.recovery and res.lost and self._last_good is not None:
             t0 = self._tic()
             res, T_final = self._recover(frame, T_given, res, T_final)
             self._toc("recovery", t0)
-        if T_final is not None and not (cfg.recovery and res.lost):
+        if T_final is not None and not (cfg.recovery and res.lost and not res.recovered):
             t0 = self._tic()
             self._update_histograms(frame, T_final)
             self._toc("colour_model", t0)
@@ -311,13 +316,29 @@ class Tracker:
         return res
 
     def _after(self, res):
+        if res.recovered:
+            self.motion.reset()  # the motion before the loss says nothing about the motion after it
         if self.config.motion_prediction:
             # full velocity from halfway between the lost threshold and 1, none when lost
             thr = self.config.lost_threshold
             quality = 0.0 if res.lost else float(np.clip(2.0 * (res.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1))
             self.motion.update(res.T_camera_body, quality)
-        if not res.lost:
+        if not res.lost or res.recovered:
             self._last_good = res.T_camera_body
+
+    def _iterate_compiled(self, frame, T, n_corr):
+        """The same iterations as _iterate, in one compiled call (single body, no profiling)."""
+        cfg = self.config
+        cam = self.intrinsics
+        t = self.templates
+        h = self.histograms
+        T, n = _kernels.track_iterations(
+            frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
+            t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, self._scales, n_corr,
+            cfg.n_segments, self._h_f, cfg.distribution_length, self._var_min, cfg.min_continuous_distance,
+            self._sds, cfg.n_update_iterations, cfg.n_global_iterations, cfg.learning_rate, cfg.tikhonov_rotation,
+            cfg.tikhonov_translation, cfg.min_valid_lines)
+        return T, int(n)
 
     def _iterate(self, frame, T, iterations):
         n_iter = 0
@@ -367,7 +388,9 @@ class Tracker:
             return res, T_res
         T, n = self._iterate(frame, best_T, range(len(coarse), cfg.n_corr_iterations))
         r, p = self._evaluate(frame, T_given, T, res.n_iterations + n)
-        if r.lost or r.confidence <= res.confidence:
+        # accept a clearly better pose even a little under the threshold: a view the colour model
+        # has not seen yet scores lower until the model is updated at the recovered pose
+        if p is None or r.confidence < max(res.confidence + 0.1, cfg.lost_threshold - 0.1):
             return res, T_res
         r.recovered = True
         return r, p
@@ -628,7 +651,11 @@ class MultiTracker:
                 raise InputError(f"templates of {t.body_name!r} were made for another mesh than body {b.name!r}")
         self.intrinsics = intrinsics
         self._poses = [None] * len(bodies)
-        self._rays = [b.merged_mesh().ray for b in self.bodies]
+        meshes = [b.merged_mesh() for b in self.bodies]
+        self._rays = [m.ray for m in meshes]
+        # plane of every triangle (unit normal, offset) for hit distances from intersects_first
+        self._planes = [(np.asarray(m.face_normals), np.einsum("ij,ij->i", m.face_normals, m.vertices[m.faces[:, 0]]))
+                        for m in meshes]
 
     @property
     def n_bodies(self) -> int:
@@ -659,11 +686,15 @@ class MultiTracker:
                 if o == b or T is None:
                     continue
                 R, t = T[:3, :3], T[:3, 3]
-                origins = np.tile(-R.T @ t, (len(uv), 1))
-                locs, ray_idx, _ = self._rays[o].intersects_location(origins, d @ R, multiple_hits=False)
-                if len(ray_idx):
-                    dist = np.linalg.norm(locs - origins[ray_idx], axis=1)
-                    covered[ray_idx[dist < own[ray_idx]]] = True
+                origin = -R.T @ t  # the camera centre in body o's frame
+                dirs = d @ R
+                tri = self._rays[o].intersects_first(np.tile(origin, (len(uv), 1)), dirs)
+                hit = np.flatnonzero(tri >= 0)
+                if len(hit):
+                    nrm, off = self._planes[o]
+                    nf = nrm[tri[hit]]
+                    dist = (off[tri[hit]] - nf @ origin) / np.einsum("ij,ij->i", nf, dirs[hit])  # ray-plane
+                    covered[hit[dist < own[hit]]] = True
             out = ~covered.reshape(m, len(offsets)).any(axis=1)
             tracker._toc("occlusion", t0)
             return out

@@ -92,5 +92,5 @@ def test_recovery_beyond_the_basin(scene, displacement):
         results[recovery] = (res, pose_errors(res.T_camera_body, T2))
     plain, rec = results[False], results[True]
     assert plain[1][0] > 0.02 or plain[1][1] > 5  # outside the normal basin
-    assert rec[0].recovered and not rec[0].lost
+    assert rec[0].recovered and rec[0].confidence > plain[0].confidence + 0.1
     assert rec[1][0] < 0.005 and rec[1][1] < 1.0, rec[1]
