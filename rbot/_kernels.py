@@ -266,11 +266,13 @@ def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def histogram_counts(frame, shift, nbins, points, normals_b, d_f, d_b, R, t, fx, fy, cx, cy, lu, lc,
-                     counts_f, counts_b):
+                     counts_f, counts_b, touched):
     """Add to counts_f / counts_b (nbins**3,) the colour bins of the pixels sampled along each
     template point's normal at pose (R, t): c -+ (lu + s) n, s = 0 .. min(round(d fx / z - 2 lu), lc) - 1
-    for the foreground (d_f, inwards) and background (d_b, outwards) sides, inside the image."""
+    for the foreground (d_f, inwards) and background (d_b, outwards) sides, inside the image.
+    Each bin that goes from empty to counted is listed once in `touched`; returns how many."""
     H, W = frame.shape[0], frame.shape[1]
+    n_touched = 0
     n_steps = np.int64(np.ceil(lc))
     for m in range(points.shape[0]):
         x = R[0, 0] * points[m, 0] + R[0, 1] * points[m, 1] + R[0, 2] * points[m, 2] + t[0]
@@ -305,7 +307,46 @@ def histogram_counts(frame, shift, nbins, points, normals_b, d_f, d_b, R, t, fx,
                 r = np.int64(frame[vi, ui, 0] >> shift)
                 g = np.int64(frame[vi, ui, 1] >> shift)
                 b = np.int64(frame[vi, ui, 2] >> shift)
-                counts[(r * nbins + g) * nbins + b] += 1.0
+                bin_ = (r * nbins + g) * nbins + b
+                if counts_f[bin_] == 0 and counts_b[bin_] == 0:
+                    touched[n_touched] = bin_
+                    n_touched += 1
+                counts[bin_] += 1.0
+    return n_touched
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def update_histograms_sparse(raw_fg, raw_bg, posterior_f, counts_f, counts_b, touched, n_touched, rate, scale):
+    """Equal learning rates on both sides: H <- (1 - rate) H + rate C / sum(C) with H = scale * raw,
+    in O(touched bins): the decay goes into the common scale, and only touched bins change their
+    posterior. Clears the touched counts. Returns (updated, new scale)."""
+    tf = 0.0
+    tb = 0.0
+    for j in range(n_touched):
+        tf += counts_f[touched[j]]
+        tb += counts_b[touched[j]]
+    if tf == 0 or tb == 0:
+        for j in range(n_touched):
+            counts_f[touched[j]] = 0.0
+            counts_b[touched[j]] = 0.0
+        return False, scale
+    new_scale = scale * (1.0 - rate)
+    wf = rate / (tf * new_scale)
+    wb = rate / (tb * new_scale)
+    for j in range(n_touched):
+        i = touched[j]
+        raw_fg[i] += wf * counts_f[i]
+        raw_bg[i] += wb * counts_b[i]
+        s = raw_fg[i] + raw_bg[i]
+        posterior_f[i] = raw_fg[i] / s if s > 0 else 0.5
+        counts_f[i] = 0.0
+        counts_b[i] = 0.0
+    if new_scale < 1e-100:
+        for i in range(raw_fg.shape[0]):
+            raw_fg[i] *= new_scale
+            raw_bg[i] *= new_scale
+        new_scale = 1.0
+    return True, new_scale
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -318,12 +359,44 @@ def update_histograms(fg, bg, posterior_f, fg_counts, bg_counts, rate_f, rate_b,
         return False
     af = 1.0 if replace else rate_f
     ab = 1.0 if replace else rate_b
+    wf = af / tf
+    wb = ab / tb
+    if af == ab and not replace:
+        # equal rates: an untouched bin decays on both sides alike, so its posterior is unchanged
+        keep = 1.0 - af
+        for i in range(fg.shape[0]):
+            fg[i] *= keep
+            bg[i] *= keep
+        for i in range(fg.shape[0]):
+            cf = fg_counts[i]
+            cb = bg_counts[i]
+            if cf > 0 or cb > 0:
+                fg[i] += wf * cf
+                bg[i] += wb * cb
+                s = fg[i] + bg[i]
+                posterior_f[i] = fg[i] / s if s > 0 else 0.5
+        return True
     for i in range(fg.shape[0]):
-        fg[i] = (1.0 - af) * fg[i] + af * fg_counts[i] / tf
-        bg[i] = (1.0 - ab) * bg[i] + ab * bg_counts[i] / tb
+        fg[i] = (1.0 - af) * fg[i] + wf * fg_counts[i]
+        bg[i] = (1.0 - ab) * bg[i] + wb * bg_counts[i]
         s = fg[i] + bg[i]
         posterior_f[i] = fg[i] / s if s > 0 else 0.5
     return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def contour_contrast(seg_f, k, delta_r, count):
+    """Mean over lines of mean P_f of the 6 segments inside the contour minus the 6 outside it
+    (the contour at delta = -k delta_r segments from each line's centre)."""
+    nseg = seg_f.shape[1]
+    total = 0.0
+    for q in range(count):
+        pos = np.int64(np.floor(-k[q] * delta_r[q] + nseg / 2.0 + 0.5))
+        acc = 0.0
+        for o in range(1, 7):
+            acc += seg_f[q, min(max(pos - o, 0), nseg - 1)] - seg_f[q, min(max(pos + o - 1, 0), nseg - 1)]
+        total += acc / 6.0
+    return total / count if count > 0 else 0.0
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

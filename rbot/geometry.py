@@ -9,6 +9,7 @@ import numpy as np
 from .errors import InputError
 
 _ORTHO_TOL = 1e-6
+_BOTTOM = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 def skew(w: np.ndarray) -> np.ndarray:
@@ -115,7 +116,7 @@ def check_pose(T, name: str = "T_camera_body") -> np.ndarray:
     arr = arr.astype(np.float64, copy=True)
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name} contains NaN or infinite values")
-    if not np.allclose(arr[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+    if np.abs(arr[3] - _BOTTOM).max() > 1e-9:
         raise InputError(f"{name} must have bottom row (0, 0, 0, 1), got {arr[3].tolist()}")
     R = arr[:3, :3]
     err = np.abs(R.T @ R - np.eye(3)).max()

@@ -13,6 +13,8 @@ class ColorHistograms:
 
     fg, bg: (n_bins**3,) float64, each sums to 1 once initialised. posterior_f: p_f(y) =
     H_f / (H_f + H_b) per bin (0.5 where both are empty), kept in sync with every update.
+    Internally both are stored as raw arrays times a common `scale`, so that the compiled path can
+    decay them by a learning rate in O(1) and touch only the bins seen in a frame.
     """
 
     def __init__(self, n_bins: int = 32):
@@ -21,10 +23,26 @@ class ColorHistograms:
         self.n_bins = n_bins
         self.shift = 8 - int(np.log2(n_bins))
         size = n_bins**3
-        self.fg = np.zeros(size)
-        self.bg = np.zeros(size)
+        self.raw_fg = np.zeros(size)
+        self.raw_bg = np.zeros(size)
+        self.scale = 1.0
         self.posterior_f = np.full(size, 0.5)
         self.initialized = False
+
+    @property
+    def fg(self) -> np.ndarray:
+        return self.raw_fg * self.scale
+
+    @property
+    def bg(self) -> np.ndarray:
+        return self.raw_bg * self.scale
+
+    def materialise(self) -> None:
+        """Fold the common scale into the raw arrays (scale becomes 1)."""
+        if self.scale != 1.0:
+            self.raw_fg *= self.scale
+            self.raw_bg *= self.scale
+            self.scale = 1.0
 
     def bin_index(self, rgb: np.ndarray) -> np.ndarray:
         """(..., 3) uint8 colours -> (...,) bin indices."""
@@ -43,8 +61,9 @@ class ColorHistograms:
 
     def update_counts(self, fg_counts: np.ndarray, bg_counts: np.ndarray, rate_f: float, rate_b: float) -> bool:
         """The same update from raw per-bin counts (n_bins**3,) of this frame."""
+        self.materialise()
         ok = True
-        for counts, name, rate in ((fg_counts, "fg", rate_f), (bg_counts, "bg", rate_b)):
+        for counts, name, rate in ((fg_counts, "raw_fg", rate_f), (bg_counts, "raw_bg", rate_b)):
             total = counts.sum()
             if total == 0:
                 ok = False
@@ -58,13 +77,14 @@ class ColorHistograms:
                 h += rate * counts
         if ok:
             self.initialized = True
-        s = self.fg + self.bg
+        s = self.raw_fg + self.raw_bg
         with np.errstate(invalid="ignore", divide="ignore"):
-            self.posterior_f = np.where(s > 0, self.fg / np.where(s > 0, s, 1.0), 0.5)
+            self.posterior_f = np.where(s > 0, self.raw_fg / np.where(s > 0, s, 1.0), 0.5)
         return ok
 
     def reset(self):
-        self.fg[:] = 0.0
-        self.bg[:] = 0.0
+        self.raw_fg[:] = 0.0
+        self.raw_bg[:] = 0.0
+        self.scale = 1.0
         self.posterior_f[:] = 0.5
         self.initialized = False

@@ -410,7 +410,8 @@ class Tracker:
         result carries T0, lost=True and None when too few lines remain."""
         t0 = self._tic()
         T = T.copy()
-        T[:3, :3] = orthonormalize(T[:3, :3])  # remove round-off drift of the 14 updates
+        R = T[:3, :3]
+        T[:3, :3] = 1.5 * R - 0.5 * R @ R.T @ R  # one polar Newton step removes the round-off drift
         view = self.templates.closest_view(T)
         lines = self._lines(frame, T, 1, view)
         n_valid = 0 if lines is None else len(lines)
@@ -556,6 +557,8 @@ class Tracker:
         """Mean over lines of (foreground probability of the 6 segments inside the contour minus
         that of the 6 segments outside it), clipped to [0, 1]. The lines must have been built at
         the pose being scored: the contour then sits at delta = -k delta_r on each line."""
+        if self.backend == "numba":
+            return float(min(max(_kernels.contour_contrast(lines.seg_f, lines.k, lines.delta_r, len(lines)), 0.0), 1.0))
         delta = -lines.k * lines.delta_r
         nseg = lines.seg_f.shape[1]
         pos = np.floor(delta + nseg / 2.0 + 0.5).astype(np.intp)  # first segment outside the contour
@@ -579,15 +582,26 @@ class Tracker:
         view = self.templates.closest_view(T)
         if self.backend == "numba":
             t, M = self.templates, cfg.n_lines
-            counts_f = np.zeros(h.n_bins**3)
-            counts_b = np.zeros(h.n_bins**3)
-            _kernels.histogram_counts(frame, h.shift, h.n_bins, t.centers64[view, :M], t.normals64[view, :M],
-                                      t.fg_distances64[view, :M], t.bg_distances64[view, :M], T[:3, :3], T[:3, 3],
-                                      cam.fx, cam.fy, cam.cx, cam.cy, lu, lc, counts_f, counts_b)
-            if _kernels.update_histograms(h.fg, h.bg, h.posterior_f, counts_f, counts_b, rate_f, rate_b, not first):
+            size = h.n_bins**3
+            if getattr(self, "_counts", None) is None or len(self._counts[0]) != size:
+                self._counts = (np.zeros(size), np.zeros(size), np.zeros(size, np.int64))  # kept all-zero
+            counts_f, counts_b, touched = self._counts
+            n_touched = _kernels.histogram_counts(
+                frame, h.shift, h.n_bins, t.centers64[view, :M], t.normals64[view, :M], t.fg_distances64[view, :M],
+                t.bg_distances64[view, :M], T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, lu, lc,
+                counts_f, counts_b, touched)
+            if first and rate_f == rate_b:
+                ok, h.scale = _kernels.update_histograms_sparse(h.raw_fg, h.raw_bg, h.posterior_f, counts_f, counts_b,
+                                                                touched, n_touched, rate_f, h.scale)
+                return bool(ok)
+            h.materialise()
+            ok = _kernels.update_histograms(h.raw_fg, h.raw_bg, h.posterior_f, counts_f, counts_b, rate_f, rate_b,
+                                            not first)
+            counts_f[touched[:n_touched]] = 0.0
+            counts_b[touched[:n_touched]] = 0.0
+            if ok:
                 h.initialized = True
-                return True
-            return False
+            return bool(ok)
         proj = _Projection(self.templates, T, cfg.n_lines, cam, view)
         ok = proj.ok
         if not ok.any():

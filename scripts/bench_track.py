@@ -3,6 +3,8 @@
 Usage: .venv/bin/python scripts/bench_track.py ROOT [--objects drill mug] [--variants a_regular]
        [--frames 300] [--presets srt3d icg] [--backends numba numpy] [--out docs/bench_track.md]
 Times exclude image loading; the first 20 frames of every run are warm-up and not counted.
+Total times come from a plain run; the stage split from a second run with per-stage timers
+(which also disables the fused compiled loop, so its stages add up to a little more).
 """
 from __future__ import annotations
 
@@ -74,10 +76,13 @@ def main():
                         tr.reset(ds.frame(obj, v, 0), ds.poses_first[0])
                         tr.track(ds.frame(obj, v, 1), ds.poses_first[0])
                         t_compile = time.perf_counter() - t0
-                    p = Profiled(tr)
-                    r = run_sequence(p, ds, obj, v)
+                    r = run_sequence(tr, ds, obj, v)  # timed as users run it (fused compiled loop)
                     succ.append(r.success_5)
                     totals += r.per_frame["ms"][WARMUP:]
+                    tr2 = factory(ds, obj, v)
+                    tr2.backend = backend
+                    p = Profiled(tr2)  # a second pass with per-stage timers (per-iteration path)
+                    run_sequence(p, ds, obj, v)
                     for st in p.stages[WARMUP:]:
                         for s in stages:
                             per_stage[s].append(st.get(s, 0.0))
