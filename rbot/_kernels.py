@@ -11,7 +11,12 @@ from numba import njit
 _EPS_P = 1e-4
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+# Fast-math without "no NaN / no inf" (background distances may be inf): lets LLVM reassociate
+# and vectorise the per-pixel products; measured 0.82 -> 0.73 ms per frame.
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R, t, fx, fy, cx, cy,
                 scale, n_seg, h_f, D, var_min, min_cont, occl_keep,
                 out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_prob, out_segf, out_xc):
@@ -192,7 +197,7 @@ def _apply_update(T, theta):
     return T @ D
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, fx, fy, cx, cy,
                    n_update, n_global, learning_rate, lam_r, lam_t, min_valid):
     """The Newton steps of one correspondence iteration; returns (T, steps taken)."""
