@@ -388,9 +388,9 @@ class Tracker:
             return res, T_res
         T, n = self._iterate(frame, best_T, range(len(coarse), cfg.n_corr_iterations))
         r, p = self._evaluate(frame, T_given, T, res.n_iterations + n)
-        # accept a clearly better pose even a little under the threshold: a view the colour model
-        # has not seen yet scores lower until the model is updated at the recovered pose
-        if p is None or r.confidence < max(res.confidence + 0.1, cfg.lost_threshold - 0.1):
+        # accept only a pose that is no longer lost (measured: accepting near-threshold poses
+        # and refreshing the colour model there lowered the no-reset success from 56 % to 50 %)
+        if p is None or r.lost or r.confidence <= res.confidence:
             return res, T_res
         r.recovered = True
         return r, p

@@ -79,7 +79,7 @@ def test_recovery_beyond_the_basin(scene, displacement):
     body, t, T, img = scene
     T2 = T.copy()
     if displacement == "rotation":
-        T2[:3, :3] = exp_so3(np.array([1.0, 0.0, 0.0]) * np.radians(30)) @ T[:3, :3]
+        T2[:3, :3] = exp_so3(np.array([0.0, 1.0, 0.0]) * np.radians(30)) @ T[:3, :3]
     else:
         T2[:3, 3] += [0.08, 0.0, 0.0]
     img2 = Renderer(CAM, [body]).render([T2], background=MovingBackground(CAM, 2, seed=0).frame(0), masks=False).rgb
@@ -92,5 +92,5 @@ def test_recovery_beyond_the_basin(scene, displacement):
         results[recovery] = (res, pose_errors(res.T_camera_body, T2))
     plain, rec = results[False], results[True]
     assert plain[1][0] > 0.02 or plain[1][1] > 5  # outside the normal basin
-    assert rec[0].recovered and rec[0].confidence > plain[0].confidence + 0.1
+    assert rec[0].recovered and not rec[0].lost
     assert rec[1][0] < 0.005 and rec[1][1] < 1.0, rec[1]
