@@ -28,6 +28,9 @@ from .viewsphere import look_at_rotation, view_directions
 
 FORMAT_NAME = "rbot-templates"
 FORMAT_VERSION = 1
+#: Bumped whenever the generation algorithm changes its output for the same config and mesh, so
+#: that caches made by an older rbot are regenerated (load_or_generate) rather than silently reused.
+GENERATOR_REVISION = 2
 
 # Geometry of the contour probes, in pixels of the image_size-wide view.
 _CHORD_HALF = 3.0        # chord ends +-3 px along the tangent (the reference's 7-px window)
@@ -103,6 +106,7 @@ class Templates:
     fg_distances: np.ndarray
     bg_distances: np.ndarray
     generation_seconds: float = 0.0
+    generator_revision: int = GENERATOR_REVISION
 
     def __post_init__(self):
         # float64 copies for the tracker's hot path (the file stores float32)
@@ -139,6 +143,7 @@ class Templates:
             "diameter": self.diameter,
             "body_name": self.body_name,
             "generation_seconds": self.generation_seconds,
+            "generator_revision": self.generator_revision,
             "rbot_version": __version__,
         }
 
@@ -202,7 +207,8 @@ class Templates:
                 diameter=float(header["diameter"]), body_name=header.get("body_name", ""),
                 orientations=data["orientations"], centers=data["centers"], normals=data["normals"],
                 fg_distances=data["fg_distances"], bg_distances=data["bg_distances"],
-                generation_seconds=float(header.get("generation_seconds", 0.0)))
+                generation_seconds=float(header.get("generation_seconds", 0.0)),
+                generator_revision=int(header.get("generator_revision", 1)))
         t._check_shapes(path)
         if body is not None and t.mesh_hash != body.mesh_hash:
             raise TemplateFileError(
@@ -524,7 +530,9 @@ def load_or_generate(body, config: TemplateConfig = TemplateConfig(), path=None,
         path = Path(path)
         if path.exists():
             try:
-                return Templates.load(path, body=body, config=config)
+                t = Templates.load(path, body=body, config=config)
+                if t.generator_revision == GENERATOR_REVISION:
+                    return t
             except TemplateFileError:
                 pass  # stale or damaged cache: regenerate below
     t = generate_templates(body, config, progress=progress)
@@ -539,5 +547,5 @@ def default_cache_path(body, config: TemplateConfig) -> Path:
 
     root = Path(os.environ.get("RBOT_CACHE", Path.home() / ".cache" / "rbot"))
     c = config
-    tag = f"n{c.n_divides}-p{c.n_points}-r{c.sphere_radius:g}-s{c.image_size}-seed{c.seed}"
+    tag = f"n{c.n_divides}-p{c.n_points}-r{c.sphere_radius:g}-s{c.image_size}-seed{c.seed}-g{GENERATOR_REVISION}"
     return root / f"{body.name}-{body.mesh_hash[:16]}-{tag}.npz"

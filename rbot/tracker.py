@@ -154,7 +154,8 @@ class TrackResult:
     """T_camera_body: refined 4x4 pose (the input pose when lost for lack of lines);
     n_valid_lines at the final pose; confidence in [0, 1] (mean inside/outside contrast of the
     line segment probabilities at the final pose, see docs); lost = confidence < lost_threshold
-    or too few valid lines; n_iterations: Newton steps taken."""
+    or too few valid lines; n_iterations: Newton steps taken; recovered: the pose comes from the
+    recovery search (TrackerConfig.recovery) after the normal iterations lost the body."""
 
     T_camera_body: np.ndarray
     n_valid_lines: int

@@ -187,3 +187,13 @@ def test_shared_meshes_on_boundary(shared_meshes, name, T_z):
     body = Body.from_file(shared_meshes / name, 1.0, T_body_mesh=T)
     t = generate_templates(body, TemplateConfig(n_divides=1, n_points=100))
     assert boundary_check(body, t) == 1.0
+
+
+def test_cache_from_an_older_generator_is_regenerated(tmp_path, box_body, box_templates):
+    import dataclasses
+
+    old = dataclasses.replace(box_templates, generator_revision=1)
+    path = old.save(tmp_path / "old.npz")
+    assert Templates.load(path).generator_revision == 1  # still a readable file
+    t = load_or_generate(box_body, SMALL, path)
+    assert t.generator_revision == Templates.load(path).generator_revision > 1
