@@ -11,6 +11,21 @@ from numba import njit
 _EPS_P = 1e-4
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _point_in_camera(points, normals_b, m, R, t):
+    """Template point m at pose (R, t): (usable, x, y, z, unit image normal nu, nv); unusable
+    when it is behind the camera or its normal is along the line of sight."""
+    x = R[0, 0] * points[m, 0] + R[0, 1] * points[m, 1] + R[0, 2] * points[m, 2] + t[0]
+    y = R[1, 0] * points[m, 0] + R[1, 1] * points[m, 1] + R[1, 2] * points[m, 2] + t[1]
+    z = R[2, 0] * points[m, 0] + R[2, 1] * points[m, 1] + R[2, 2] * points[m, 2] + t[2]
+    nu = R[0, 0] * normals_b[m, 0] + R[0, 1] * normals_b[m, 1] + R[0, 2] * normals_b[m, 2]
+    nv = R[1, 0] * normals_b[m, 0] + R[1, 1] * normals_b[m, 1] + R[1, 2] * normals_b[m, 2]
+    norm = np.sqrt(nu * nu + nv * nv)
+    if not (z > 1e-3 and norm > 1e-6):
+        return False, x, y, z, nu, nv
+    return True, x, y, z, nu / norm, nv / norm
+
+
 # Fast-math without "no NaN / no inf" (background distances may be inf): lets LLVM reassociate
 # and vectorise the per-pixel products; measured 0.82 -> 0.73 ms per frame.
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -34,18 +49,9 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
     vs = np.empty(L, np.int64)
     prob = np.empty(D)
     for m in range(M):
-        x = R[0, 0] * points[m, 0] + R[0, 1] * points[m, 1] + R[0, 2] * points[m, 2] + t[0]
-        y = R[1, 0] * points[m, 0] + R[1, 1] * points[m, 1] + R[1, 2] * points[m, 2] + t[1]
-        z = R[2, 0] * points[m, 0] + R[2, 1] * points[m, 1] + R[2, 2] * points[m, 2] + t[2]
-        if not z > 1e-3:
+        ok, x, y, z, nu, nv = _point_in_camera(points, normals_b, m, R, t)
+        if not ok:
             continue
-        nu = R[0, 0] * normals_b[m, 0] + R[0, 1] * normals_b[m, 1] + R[0, 2] * normals_b[m, 2]
-        nv = R[1, 0] * normals_b[m, 0] + R[1, 1] * normals_b[m, 1] + R[1, 2] * normals_b[m, 2]
-        norm = np.sqrt(nu * nu + nv * nv)
-        if not norm > 1e-6:
-            continue
-        nu /= norm
-        nv /= norm
         if not min(d_f[m], d_b[m]) * fx / (z * scale) >= min_cont:
             continue
         cu = fx * x / z + cx
@@ -280,18 +286,9 @@ def histogram_counts(frame, shift, nbins, points, normals_b, d_f, d_b, R, t, fx,
     n_touched = 0
     n_steps = np.int64(np.ceil(lc))
     for m in range(points.shape[0]):
-        x = R[0, 0] * points[m, 0] + R[0, 1] * points[m, 1] + R[0, 2] * points[m, 2] + t[0]
-        y = R[1, 0] * points[m, 0] + R[1, 1] * points[m, 1] + R[1, 2] * points[m, 2] + t[1]
-        z = R[2, 0] * points[m, 0] + R[2, 1] * points[m, 1] + R[2, 2] * points[m, 2] + t[2]
-        if not z > 1e-3:
+        ok, x, y, z, nu, nv = _point_in_camera(points, normals_b, m, R, t)
+        if not ok:
             continue
-        nu = R[0, 0] * normals_b[m, 0] + R[0, 1] * normals_b[m, 1] + R[0, 2] * normals_b[m, 2]
-        nv = R[1, 0] * normals_b[m, 0] + R[1, 1] * normals_b[m, 1] + R[1, 2] * normals_b[m, 2]
-        norm = np.sqrt(nu * nu + nv * nv)
-        if not norm > 1e-6:
-            continue
-        nu /= norm
-        nv /= norm
         cu = fx * x / z + cx
         cv = fy * y / z + cy
         fpx = fx / z
