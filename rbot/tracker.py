@@ -317,8 +317,6 @@ class Tracker:
         return res
 
     def _after(self, res):
-        if res.recovered:
-            self.motion.reset()  # the motion before the loss says nothing about the motion after it
         if self.config.motion_prediction:
             # full velocity from halfway between the lost threshold and 1, none when lost
             thr = self.config.lost_threshold
