@@ -14,7 +14,6 @@ contour hits the body and the rays as far outside miss it (px of an `image_size`
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import time
 import zipfile

@@ -16,7 +16,7 @@ from .camera import Intrinsics
 from .correspondence import (Lines, distributions, line_pixels, min_variance, moments, segment_probabilities,
                              step_function)
 from .errors import InputError
-from .geometry import check_pose, orthonormalize
+from .geometry import check_pose
 from .histograms import ColorHistograms
 from .motion import ConstantVelocity
 from .optimizer import apply_update, local_derivative, newton_step, residuals_and_jacobian

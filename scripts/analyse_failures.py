@@ -45,7 +45,6 @@ def main():
     succ = np.array(r.per_frame["success"])
     frames = np.array(r.per_frame["frame"])
     et = np.array(r.per_frame["translation_error_m"]) * 1000
-    er = np.array(r.per_frame["rotation_error_deg"])
     conf = np.array([x.confidence for x in k.out])
     fail = ~succ
     print(f"{args.object}/{args.variant}: success {100 * succ.mean():.1f} %, {fail.sum()} failures")

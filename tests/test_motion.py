@@ -6,7 +6,7 @@ from rbot.geometry import exp_se3
 from rbot.metrics import pose_errors
 from rbot.motion import ConstantVelocity
 from conftest import requires_render
-from test_tracker import _pose, scene  # noqa: F401  (fixture)
+from test_tracker import _pose
 
 CAM = RBOT_INTRINSICS
 

@@ -96,18 +96,6 @@ def test_histogram_update_arithmetic():
     assert h.posterior_f[i_green] == pytest.approx(0.2 / (0.2 + 0.8))
 
 
-@pytest.fixture(scope="module")
-def scene(templates_cache):
-    """A rendered RBOT-camera frame of the drill over a photograph, with its true pose."""
-    from rbot.render import Renderer
-    from rbot.sequence import MovingBackground
-
-    body, t = templates_cache("drill")
-    T = _pose([0.4, 2.2, 0.3], [0.03, -0.02, 0.6])
-    img = Renderer(CAM, [body]).render([T], background=MovingBackground(CAM, 2, seed=0).frame(0), masks=False).rgb
-    return body, t, T, img
-
-
 def _perturb(T, rng, deg=5.0, metres=0.02):
     w = rng.normal(size=3)
     w *= np.radians(deg) / np.linalg.norm(w)
