@@ -77,8 +77,6 @@ def main():
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     ds = RbotDataset(args.root)
-    ds.n_frames = min(ds.n_frames, args.frames + 1)
-    ds.poses_first = ds.poses_first[: ds.n_frames]
     K = ds.camera.K
     rows = []
     for obj in args.objects or ds.objects:
@@ -87,7 +85,7 @@ def main():
         for peer in args.peers:
             for v in args.variants:
                 t0 = time.perf_counter()
-                r = run_sequence(RapidPeer(peer, verts, np.asarray(mesh.faces), K), ds, obj, v)
+                r = run_sequence(RapidPeer(peer, verts, np.asarray(mesh.faces), K), ds, obj, v, max_frames=args.frames)
                 rows.append({"peer": peer, "object": obj, "variant": v, "success_5": r.success_5,
                              "ms_median": r.ms_median, "ms_p95": r.ms_p95, "n_frames": r.n_frames})
                 print(rows[-1], f"{time.perf_counter() - t0:.0f} s", flush=True)

@@ -39,15 +39,6 @@ class Profiled:
         return res
 
 
-class _Truncated(RbotDataset):
-    def __init__(self, root, n):
-        super().__init__(root)
-        self.n_frames = min(n, self.n_frames)
-        self.poses_first = self.poses_first[: self.n_frames]
-        if self.poses_second is not None:
-            self.poses_second = self.poses_second[: self.n_frames]
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("root")
@@ -58,7 +49,7 @@ def main():
     ap.add_argument("--backends", nargs="+", default=["numba", "numpy"])
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    ds = _Truncated(args.root, args.frames + 1)
+    ds = RbotDataset(args.root)
     objects = args.objects or ds.objects
     stages = ["lines", "optimisation", "confidence", "colour_model"]
     rows = []
@@ -76,13 +67,13 @@ def main():
                         tr.reset(ds.frame(obj, v, 0), ds.poses_first[0])
                         tr.track(ds.frame(obj, v, 1), ds.poses_first[0])
                         t_compile = time.perf_counter() - t0
-                    r = run_sequence(tr, ds, obj, v)  # timed as users run it (fused compiled loop)
+                    r = run_sequence(tr, ds, obj, v, max_frames=args.frames)  # timed as users run it
                     succ.append(r.success_5)
                     totals += r.per_frame["ms"][WARMUP:]
                     tr2 = factory(ds, obj, v)
                     tr2.backend = backend
                     p = Profiled(tr2)  # a second pass with per-stage timers (per-iteration path)
-                    run_sequence(p, ds, obj, v)
+                    run_sequence(p, ds, obj, v, max_frames=args.frames)
                     for st in p.stages[WARMUP:]:
                         for s in stages:
                             per_stage[s].append(st.get(s, 0.0))
