@@ -231,7 +231,7 @@ def _cmd_demo(args) -> int:
     import numpy as np
 
     from .dataset import RbotDataset
-    from .evaluation import run_sequence
+    from .evaluation import RecordingTracker, run_sequence
     from .overlay import VideoWriter, confidence_color, draw_contour, image_strip, label
     from .sequence import SequenceSpec, write_sequence
 
@@ -245,7 +245,7 @@ def _cmd_demo(args) -> int:
     factory = make_tracker_factory(args.preset, progress=True)
     print("[demo] templates (cached after the first run) and tracking")
     tracker = factory(ds, body.name, "a_regular")
-    recorder = _Recorder(tracker)
+    recorder = RecordingTracker(tracker)
     r = run_sequence(recorder, ds, body.name, "a_regular")
     print(f"[demo] {body.name}: success {100 * r.success_5:.1f} % (5 cm / 5 deg), {r.resets} resets, "
           f"{r.ms_median:.2f} ms/frame median ({r.ms_p95:.2f} p95), mean error "
@@ -266,22 +266,6 @@ def _cmd_demo(args) -> int:
     write_frame(out / "overlay_strip.png", image_strip(strip, columns=4))
     print(f"[demo] overlay: {out / 'overlay.mp4'} and {out / 'overlay_strip.png'}")
     return 0
-
-
-class _Recorder:
-    """Wraps a tracker to keep its TrackResults (for drawing the overlay after the run)."""
-
-    def __init__(self, tracker):
-        self.tracker = tracker
-        self.results = []
-
-    def reset(self, frame=None, T_camera_body=None):
-        self.tracker.reset(frame, T_camera_body)
-
-    def track(self, frame, T_camera_body):
-        res = self.tracker.track(frame, T_camera_body)
-        self.results.append(res)
-        return res
 
 
 def _add_track(sub):

@@ -34,6 +34,22 @@ class StaticTracker:
         return np.array(T_camera_body, dtype=np.float64)
 
 
+class RecordingTracker:
+    """Wraps a tracker and keeps every TrackResult it returns (for overlays and analyses)."""
+
+    def __init__(self, tracker):
+        self.tracker = tracker
+        self.results = []
+
+    def reset(self, frame=None, T_camera_body=None):
+        self.tracker.reset(frame, T_camera_body)
+
+    def track(self, frame, T_camera_body):
+        res = self.tracker.track(frame, T_camera_body)
+        self.results.append(res)
+        return res
+
+
 def _pose_of(result):
     T = getattr(result, "T_camera_body", result)
     return np.asarray(T, dtype=np.float64)

@@ -13,21 +13,8 @@ import numpy as np
 
 from rbot.cli import make_tracker_factory
 from rbot.dataset import RbotDataset
-from rbot.evaluation import run_sequence
+from rbot.evaluation import RecordingTracker, run_sequence
 from rbot.geometry import log_so3
-
-
-class Keep:
-    def __init__(self, tr):
-        self.tr, self.out = tr, []
-
-    def reset(self, frame=None, T_camera_body=None):
-        self.tr.reset(frame, T_camera_body)
-
-    def track(self, frame, T):
-        r = self.tr.track(frame, T)
-        self.out.append(r)
-        return r
 
 
 def main():
@@ -39,13 +26,13 @@ def main():
     ap.add_argument("--axis", nargs=3, type=float, default=None)
     args = ap.parse_args()
     ds = RbotDataset(args.root)
-    k = Keep(make_tracker_factory(args.preset)(ds, args.object, args.variant))
+    k = RecordingTracker(make_tracker_factory(args.preset)(ds, args.object, args.variant))
     r = run_sequence(k, ds, args.object, args.variant)
     gt = ds.poses_first
     succ = np.array(r.per_frame["success"])
     frames = np.array(r.per_frame["frame"])
     et = np.array(r.per_frame["translation_error_m"]) * 1000
-    conf = np.array([x.confidence for x in k.out])
+    conf = np.array([x.confidence for x in k.results])
     fail = ~succ
     print(f"{args.object}/{args.variant}: success {100 * succ.mean():.1f} %, {fail.sum()} failures")
     print(f"  failures by rotation only: {(fail & (et <= 50)).sum()}, by translation (> 5 cm): {(fail & (et > 50)).sum()}")
@@ -54,13 +41,13 @@ def main():
     step_r = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
     print(f"  inter-frame motion at failures: {step_t[fail].mean():.1f} mm / {step_r[fail].mean():.1f} deg "
           f"(all frames {step_t.mean():.1f} mm / {step_r.mean():.1f} deg)")
-    border = [(x.n_valid_lines < 150) for x in k.out]
+    border = [(x.n_valid_lines < 150) for x in k.results]
     print(f"  failures with < 150 valid lines (border / occlusion): {np.sum(np.array(border) & fail)}")
     print(f"  confidence: failed frames median {np.median(conf[fail]):.2f}, good frames {np.median(conf[succ]):.2f}")
     if args.axis is not None:
         a = np.array(args.axis) / np.linalg.norm(args.axis)
         align = []
-        for i, res in zip(frames[fail], np.array(k.out, dtype=object)[fail]):
+        for i, res in zip(frames[fail], np.array(k.results, dtype=object)[fail]):
             dR = gt[i, :3, :3].T @ res.T_camera_body[:3, :3]  # body-frame rotation error
             w = log_so3(dR)
             if np.linalg.norm(w) > 1e-9:

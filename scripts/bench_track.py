@@ -19,24 +19,9 @@ import numpy as np
 
 from rbot.cli import make_tracker_factory
 from rbot.dataset import RbotDataset
-from rbot.evaluation import run_sequence
+from rbot.evaluation import RecordingTracker, run_sequence
 
 WARMUP = 20
-
-
-class Profiled:
-    def __init__(self, tracker):
-        self.tracker = tracker
-        tracker.profile = True
-        self.stages = []
-
-    def reset(self, frame=None, T_camera_body=None):
-        self.tracker.reset(frame, T_camera_body)
-
-    def track(self, frame, T):
-        res = self.tracker.track(frame, T)
-        self.stages.append(res.timings_ms)
-        return res
 
 
 def main():
@@ -72,9 +57,10 @@ def main():
                     totals += r.per_frame["ms"][WARMUP:]
                     tr2 = factory(ds, obj, v)
                     tr2.backend = backend
-                    p = Profiled(tr2)  # a second pass with per-stage timers (per-iteration path)
+                    tr2.profile = True  # a second pass with per-stage timers (per-iteration path)
+                    p = RecordingTracker(tr2)
                     run_sequence(p, ds, obj, v, max_frames=args.frames)
-                    for st in p.stages[WARMUP:]:
+                    for st in (res.timings_ms for res in p.results[WARMUP:]):
                         for s in stages:
                             per_stage[s].append(st.get(s, 0.0))
             row = {"backend": backend, "preset": preset, "success": 100 * np.mean(succ),

@@ -44,3 +44,15 @@ def test_evaluate_and_render_sequence_cli(tmp_path, capsys):
     assert (tmp_path / "rep" / "report.md").exists()
     assert main(["evaluate", str(root), "--variants", "nope"]) == 1
     assert main(["render-sequence", str(root), "--variants", "x"]) == 1
+
+
+def test_demo(tmp_path, capsys):
+    from conftest import osmesa_available
+
+    if not osmesa_available():
+        pytest.skip("OSMesa missing")
+    assert main(["demo", "--frames", "12", "--out", str(tmp_path / "demo")]) == 0
+    out = capsys.readouterr().out
+    assert "success" in out and "ms/frame" in out
+    assert (tmp_path / "demo" / "overlay.mp4").stat().st_size > 1000
+    assert (tmp_path / "demo" / "overlay_strip.png").stat().st_size > 1000
