@@ -308,7 +308,7 @@ class Tracker:
             t0 = self._tic()
             res, T_final = self._recover(frame, T_given, res, T_final)
             self._toc("recovery", t0)
-        if T_final is not None and not (cfg.recovery and res.lost and not res.recovered):
+        if T_final is not None and not (cfg.recovery and res.lost):
             t0 = self._tic()
             self._update_histograms(frame, T_final)
             self._toc("colour_model", t0)
@@ -322,7 +322,7 @@ class Tracker:
             thr = self.config.lost_threshold
             quality = 0.0 if res.lost else float(np.clip(2.0 * (res.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1))
             self.motion.update(res.T_camera_body, quality)
-        if not res.lost or res.recovered:
+        if not res.lost:
             self._last_good = res.T_camera_body
 
     def _iterate_compiled(self, frame, T, n_corr):
