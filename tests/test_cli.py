@@ -42,6 +42,10 @@ def test_evaluate_and_render_sequence_cli(tmp_path, capsys):
     assert main(["evaluate", str(root), "--preset", "static", "--variants", "a_regular", "--quiet",
                  "--out", str(tmp_path / "rep")]) == 0
     assert (tmp_path / "rep" / "report.md").exists()
+    assert main(["evaluate", str(root), "--variants", "a_regular", "d_occlusion_modeled", "--strips", "--quiet",
+                 "--out", str(tmp_path / "rep2")]) == 0
+    assert (tmp_path / "rep2" / "strip_house_a_regular.jpg").stat().st_size > 1000
+    assert (tmp_path / "rep2" / "strip_house_d_occlusion_modeled.jpg").exists()
     assert main(["evaluate", str(root), "--variants", "nope"]) == 1
     assert main(["render-sequence", str(root), "--variants", "x"]) == 1
 
