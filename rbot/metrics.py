@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import rotation_angle
+
 
 def rotation_error_deg(R_est: np.ndarray, R_gt: np.ndarray) -> float:
     """Angle of R_est^T R_gt in degrees: arccos((trace - 1) / 2)."""
-    c = (np.trace(np.asarray(R_est).T @ np.asarray(R_gt)) - 1.0) * 0.5
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+    return float(np.degrees(rotation_angle(np.asarray(R_est).T @ np.asarray(R_gt))))
 
 
 def translation_error_m(t_est: np.ndarray, t_gt: np.ndarray) -> float:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import exp_so3
+from .geometry import body_update
 
 
 def residuals_and_jacobian(lines, T_camera_body: np.ndarray, fx: float, fy: float, cx: float, cy: float):
@@ -69,8 +69,4 @@ def newton_step(gradient: np.ndarray, hessian: np.ndarray, tikhonov_rotation: fl
 
 def apply_update(T_camera_body: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """T <- T @ Delta with Delta: X -> exp([omega]_x) (X + tau), theta = (omega, tau)."""
-    Rd = exp_so3(theta[:3])
-    D = np.eye(4)
-    D[:3, :3] = Rd
-    D[:3, 3] = Rd @ theta[3:]
-    return T_camera_body @ D
+    return T_camera_body @ body_update(theta[:3], theta[3:])

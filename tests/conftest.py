@@ -53,18 +53,24 @@ def templates_cache():
     return get
 
 
+def render_over_photo(bodies, poses, seed=0, colors=None):
+    """(H, W, 3) frame of `bodies` at `poses` with RBOT's camera over the first frame of a moving
+    photograph background (MovingBackground seed `seed`)."""
+    from rbot import RBOT_INTRINSICS
+    from rbot.render import Renderer
+    from rbot.sequence import MovingBackground
+
+    background = MovingBackground(RBOT_INTRINSICS, 2, seed=seed).frame(0)
+    return Renderer(RBOT_INTRINSICS, bodies, colors=colors).render(poses, background=background, masks=False).rgb
+
+
 @pytest.fixture(scope="module")
 def scene(templates_cache):
     """A rendered RBOT-camera frame of the drill over a photograph, with its true pose."""
-    from rbot import RBOT_INTRINSICS
     from rbot.geometry import exp_so3
-    from rbot.render import Renderer
-    from rbot.sequence import MovingBackground
 
     body, t = templates_cache("drill")
     T = np.eye(4)
     T[:3, :3] = exp_so3(np.array([0.4, 2.2, 0.3]))
     T[:3, 3] = [0.03, -0.02, 0.6]
-    img = Renderer(RBOT_INTRINSICS, [body]).render(
-        [T], background=MovingBackground(RBOT_INTRINSICS, 2, seed=0).frame(0), masks=False).rgb
-    return body, t, T, img
+    return body, t, T, render_over_photo([body], [T])

@@ -5,7 +5,7 @@ from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
 from rbot.geometry import exp_se3
 from rbot.metrics import pose_errors
 from rbot.motion import ConstantVelocity
-from conftest import requires_render
+from conftest import render_over_photo, requires_render
 from test_tracker import _pose
 
 CAM = RBOT_INTRINSICS
@@ -73,8 +73,6 @@ def test_recovery_beyond_the_basin(scene, displacement):
     """The object turns 30 deg out of the image plane or jumps 8 cm between frames: the plain
     tracker loses it, recovery finds it."""
     from rbot.geometry import exp_so3
-    from rbot.render import Renderer
-    from rbot.sequence import MovingBackground
 
     body, t, T, img = scene
     T2 = T.copy()
@@ -82,7 +80,7 @@ def test_recovery_beyond_the_basin(scene, displacement):
         T2[:3, :3] = exp_so3(np.array([0.0, 1.0, 0.0]) * np.radians(30)) @ T[:3, :3]
     else:
         T2[:3, 3] += [0.08, 0.0, 0.0]
-    img2 = Renderer(CAM, [body]).render([T2], background=MovingBackground(CAM, 2, seed=0).frame(0), masks=False).rgb
+    img2 = render_over_photo([body], [T2])
     results = {}
     for recovery in (False, True):
         tr = Tracker(t, CAM, TrackerConfig(recovery=recovery))

@@ -8,7 +8,7 @@ from rbot.geometry import exp_so3
 from rbot.histograms import ColorHistograms
 from rbot.metrics import pose_errors
 from rbot.optimizer import apply_update, newton_step, residuals_and_jacobian
-from conftest import requires_render
+from conftest import render_over_photo, requires_render
 
 CAM = RBOT_INTRINSICS
 
@@ -159,29 +159,21 @@ def test_numba_and_numpy_paths_agree(scene, rng, preset):
 
 @requires_render
 def test_converges_on_plain_mesh(templates_cache, rng):
-    from rbot.render import Renderer
-    from rbot.sequence import MovingBackground
-
     body, t = templates_cache("lbracket")
     T = _pose([1.0, 0.5, -0.3], [-0.02, 0.03, 0.55])
-    img = Renderer(CAM, [body], colors=[(0.6, 0.6, 0.65)]).render(
-        [T], background=MovingBackground(CAM, 2, seed=1).frame(0), masks=False).rgb
+    img = render_over_photo([body], [T], seed=1, colors=[(0.6, 0.6, 0.65)])
     _converges(t, T, img, rng)
 
 
 @requires_render
 def test_converges_on_shampoo_bottle(shared_meshes, templates_cache, rng):
-    from rbot.render import Renderer
-    from rbot.sequence import MovingBackground
-
     Tbm = np.eye(4)
     Tbm[2, 3] = -0.097  # the bottle's origin is at its base: centre it, as its M3T yaml does
     body, t = templates_cache("schauma", shared_meshes / "schauma.obj", Tbm)
     # an oblique view: seen exactly side-on or end-on, the rotation about the bottle's axis of
     # near-symmetry is only weakly observable from the silhouette (see docs/results.md)
     T = _pose([0.7, 0.9, 0.2], [0.01, 0.02, 0.5])
-    img = Renderer(CAM, [body], colors=[(0.9, 0.85, 0.3)]).render(
-        [T], background=MovingBackground(CAM, 2, seed=2).frame(0), masks=False).rgb
+    img = render_over_photo([body], [T], seed=2, colors=[(0.9, 0.85, 0.3)])
     _converges(t, T, img, rng, frames=6)
 
 
@@ -273,15 +265,11 @@ def test_n_lines_larger_than_templates(templates_cache):
 
 @requires_render
 def test_multi_body_occlusion(templates_cache, rng):
-    from rbot.render import Renderer
-    from rbot.sequence import MovingBackground
-
     b1, t1 = templates_cache("drill")
     b2, t2 = templates_cache("lbracket")
     T1 = _pose([0.4, 2.2, 0.3], [0.0, 0.0, 0.7])
     T2 = _pose([1.0, 0.5, -0.3], [0.1, 0.04, 0.45])  # nearer, covering part of the drill
-    img = Renderer(CAM, [b1, b2]).render([T1, T2], background=MovingBackground(CAM, 2, seed=3).frame(0),
-                                          masks=False).rgb
+    img = render_over_photo([b1, b2], [T1, T2], seed=3)
     mt = MultiTracker([b1, b2], [t1, t2], CAM)
     mt.reset(img, [T1, T2])
     keep = mt._occlusion_for(0)
