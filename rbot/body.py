@@ -38,7 +38,7 @@ def _suggest_unit(diameter_in_file_units: float) -> str:
     for name, scale in (("m", 1.0), ("mm", 0.001), ("cm", 0.01)):
         d = diameter_in_file_units * scale
         if 0.02 <= d <= 2.0:
-            return f"unit_in_metres={scale:g} ('{name}')"
+            return f"unit_in_metres={scale:g} ('{name}') (on the command line: --unit {name})"
     return "the unit_in_metres that gives the object its real size"
 
 
@@ -75,7 +75,9 @@ class Body:
         if not path.is_file():
             raise MeshError(f"mesh path is not a file: {path}")
         try:
-            loaded = trimesh.load(str(path), force="mesh", process=False)
+            loaded = _load_mesh_file(path)
+        except MeshError:
+            raise
         except Exception as exc:  # trimesh raises many types for bad files
             raise MeshError(f"cannot read mesh {path}: {type(exc).__name__}: {exc}") from exc
         if isinstance(loaded, trimesh.Scene):  # empty scene when the file holds no geometry
@@ -102,6 +104,14 @@ class Body:
         m.apply_transform(T)
         vb = np.asarray(m.vertices, dtype=np.float64)
         diameter = 2.0 * float(np.sqrt((vb * vb).sum(axis=1).max()))
+        extent = float(np.linalg.norm(vb.max(axis=0) - vb.min(axis=0)))
+        if diameter > MAX_DIAMETER_M and MIN_DIAMETER_M <= extent <= MAX_DIAMETER_M:
+            centre = 0.5 * (vb.max(axis=0) + vb.min(axis=0))
+            raise MeshError(
+                f"mesh {where} is {extent:.4g} m across (a plausible size, so the unit is right) but its origin is "
+                f"{np.linalg.norm(centre):.3g} m from its geometry, so the body is {diameter:.3g} m in diameter "
+                "around its origin; centre it: pass T_body_mesh with translation "
+                f"{np.round(-centre, 6).tolist()} m (rbot render-sequence centres meshes itself)")
         if diameter > MAX_DIAMETER_M or diameter < MIN_DIAMETER_M:
             raw = diameter / unit
             raise MeshError(
@@ -136,5 +146,42 @@ class Body:
             m.remove_unreferenced_vertices()
             if len(m.faces) == 0:
                 raise MeshError(f"mesh {self.source or self.name} has only degenerate (zero-area) triangles")
+            if not m.is_winding_consistent:
+                # silhouettes need consistently wound, outward faces: repair them (body frame unchanged)
+                trimesh.repair.fix_normals(m)
+            thickness = float(np.ptp(m.vertices @ _principal_axes(m.vertices), axis=0).min())
+            if thickness < 1e-3 * self.diameter:
+                raise MeshError(f"mesh {self.source or self.name} is flat ({thickness:.2g} m thick, "
+                                f"{self.diameter:.3g} m across): seen edge-on it has no silhouette; rbot tracks "
+                                "solid bodies, give the part its real thickness")
             self._merged.append(m)
         return self._merged[0]
+
+
+def _principal_axes(v: np.ndarray) -> np.ndarray:
+    """3x3 matrix whose columns are the principal axes of a point set."""
+    c = v - v.mean(axis=0)
+    _, _, vt = np.linalg.svd(c, full_matrices=False)
+    return vt.T
+
+
+_TEXT_MESH_SUFFIXES = {".obj", ".off"}
+
+
+def _load_mesh_file(path: Path):
+    """trimesh.load for a mesh file; text formats in another encoding than UTF-8 (a Latin-1
+    comment, say) are decoded as Latin-1 instead of leaving trimesh to guess."""
+    import io
+
+    import trimesh
+
+    if path.suffix.lower() in _TEXT_MESH_SUFFIXES:
+        data = path.read_bytes()
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:
+            text = data.decode("latin-1")
+            resolver = trimesh.resolvers.FilePathResolver(str(path))
+            return trimesh.load(io.BytesIO(text.encode("utf-8")), file_type=path.suffix[1:].lower(), force="mesh",
+                                process=False, resolver=resolver)
+    return trimesh.load(str(path), force="mesh", process=False)

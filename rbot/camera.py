@@ -12,9 +12,26 @@ import numpy as np
 from .errors import InputError
 
 
+def _real(name: str, v) -> float:
+    """v as a finite float, refusing bools, strings, None and non-finite values with InputError."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise InputError(f"Intrinsics.{name} must be a number, got {v!r} ({type(v).__name__})")
+    v = float(v)
+    if not np.isfinite(v):
+        raise InputError(f"Intrinsics.{name} must be finite, got {v}")
+    return v
+
+
+#: Names of OpenCV's distortion coefficients, in OpenCV's order (4, 5, 8, 12 or 14 are accepted).
+DISTORTION_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
+
+
 @dataclass(frozen=True)
 class Intrinsics:
-    """Focal lengths fx, fy and principal point cx, cy in pixels; image width x height."""
+    """Focal lengths fx, fy and principal point cx, cy in pixels; image width x height;
+    distortion: OpenCV coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6]]) of the raw frames, or ()
+    for none.  With distortion, the tracker undistorts each frame (rbot.undistort) and works on
+    the undistorted image, whose camera is `pinhole()` (the same fx, fy, cx, cy, no distortion)."""
 
     fx: float
     fy: float
@@ -22,22 +39,40 @@ class Intrinsics:
     cy: float
     width: int
     height: int
+    distortion: tuple = ()
 
     def __post_init__(self):
         for name in ("fx", "fy", "cx", "cy"):
-            v = getattr(self, name)
-            if not np.isfinite(v):
-                raise InputError(f"Intrinsics.{name} must be finite, got {v}")
+            object.__setattr__(self, name, _real(name, getattr(self, name)))
         if self.fx <= 0 or self.fy <= 0:
             raise InputError(f"Intrinsics focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
         for name in ("width", "height"):
-            v = getattr(self, name)
+            v = _real(name, getattr(self, name))
             if int(v) != v or v <= 0:
                 raise InputError(f"Intrinsics.{name} must be a positive integer, got {v}")
-        object.__setattr__(self, "width", int(self.width))
-        object.__setattr__(self, "height", int(self.height))
-        for name in ("fx", "fy", "cx", "cy"):
-            object.__setattr__(self, name, float(getattr(self, name)))
+            object.__setattr__(self, name, int(v))
+        d = self.distortion
+        if d is None:
+            d = ()
+        if isinstance(d, np.ndarray):
+            d = d.reshape(-1).tolist()
+        if not isinstance(d, (list, tuple)):
+            raise InputError(f"Intrinsics.distortion must be a sequence of OpenCV coefficients, got {d!r}")
+        d = tuple(_real(f"distortion[{k}]", x) for k, x in enumerate(d))
+        if d and len(d) not in (4, 5, 8, 12, 14):
+            raise InputError(f"Intrinsics.distortion has {len(d)} coefficients; OpenCV takes 4, 5, 8, 12 or 14 "
+                             "(k1 k2 p1 p2 [k3 [k4 k5 k6 ...]])")
+        if d and not any(d):
+            d = ()  # all zeros: a pinhole camera
+        object.__setattr__(self, "distortion", d)
+
+    @property
+    def has_distortion(self) -> bool:
+        return bool(self.distortion)
+
+    def pinhole(self) -> "Intrinsics":
+        """The camera of the undistorted frames: the same K and size, no distortion."""
+        return Intrinsics(self.fx, self.fy, self.cx, self.cy, self.width, self.height)
 
     @property
     def K(self) -> np.ndarray:
@@ -45,11 +80,21 @@ class Intrinsics:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     @classmethod
-    def from_K(cls, K, width: int, height: int) -> "Intrinsics":
-        K = np.asarray(K, dtype=np.float64)
+    def from_K(cls, K, width: int, height: int, distortion=()) -> "Intrinsics":
+        """From a 3x3 camera matrix (or its 9 numbers row-major); K must have no skew."""
+        try:
+            K = np.asarray(K, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"K must be 3x3 numbers, got {K!r}") from None
+        if K.size == 9:
+            K = K.reshape(3, 3)
         if K.shape != (3, 3):
             raise InputError(f"K must be 3x3, got shape {K.shape}")
-        return cls(K[0, 0], K[1, 1], K[0, 2], K[1, 2], width, height)
+        if not np.all(np.isfinite(K)):
+            raise InputError("K contains NaN or infinite values")
+        if abs(K[0, 1]) > 1e-9 * abs(K[0, 0]) or np.abs(K[2] - [0, 0, 1]).max() > 1e-9 or abs(K[1, 0]) > 0:
+            raise InputError(f"K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}")
+        return cls(K[0, 0], K[1, 1], K[0, 2], K[1, 2], width, height, distortion)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -61,7 +106,7 @@ class Intrinsics:
         w, h = round(self.width * factor), round(self.height * factor)
         sx, sy = w / self.width, h / self.height
         return Intrinsics(self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5,
-                          (self.cy + 0.5) * sy - 0.5, w, h)
+                          (self.cy + 0.5) * sy - 0.5, w, h, self.distortion)
 
     def project(self, points_in_camera: np.ndarray) -> np.ndarray:
         """(N, 3) camera-frame points (z > 0) -> (N, 2) pixel coordinates (u, v)."""
@@ -87,7 +132,10 @@ class Intrinsics:
         return np.stack([(uv[..., 0] - self.cx) / self.fx * d, (uv[..., 1] - self.cy) / self.fy * d, d], axis=-1)
 
     def to_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}
+        d = {k: getattr(self, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}
+        if self.distortion:
+            d["distortion"] = list(self.distortion)
+        return d
 
 
 #: RBOT's camera in rbot's convention (the dataset's cx, cy minus 0.5: pixel centres at integers).

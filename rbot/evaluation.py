@@ -1,4 +1,4 @@
-"""RBOT-protocol evaluation of any tracker on a dataset in the RBOT layout.
+"""RBOT-protocol evaluation of any tracker on a dataset in the RBOT, BCOT or BOP layout.
 
 A tracker offers `reset(frame, T_camera_body)` (forget everything, initialise the colour model
 from `frame` at that pose) and `track(frame, T_camera_body)` returning an object with a
@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import VARIANTS, RbotDataset
+from .dataset import VARIANTS, open_dataset
+from .errors import DatasetError, InputError
 from .metrics import add_error, pose_errors
 
 MODELED = "d_occlusion_modeled"
@@ -78,7 +79,7 @@ class RunResult:
         return d
 
 
-def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_step: int = 1,
+def run_sequence(tracker, dataset, obj: str, variant: str, frame_step: int = 1,
                  vertices: np.ndarray | None = None, diameter: float | None = None, progress=None,
                  resets: bool = True, max_frames: int | None = None) -> RunResult:
     """Run the RBOT protocol on one object x variant (variant MODELED tracks the occluder too).
@@ -87,9 +88,12 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
     result then counts losses (a success followed by a failure) and `recoveries` the reverse."""
     modeled = variant == MODELED
     img_variant = "d_occlusion" if modeled else variant
-    gt = dataset.poses_first
+    gt = dataset.poses_of(obj, img_variant)
     gt2 = dataset.poses_second
-    n_frames = dataset.n_frames if max_frames is None else min(dataset.n_frames, max_frames + 1)
+    if modeled and gt2 is None:
+        raise DatasetError(f"{variant} needs the occluder's trajectory (poses_second.txt), which this dataset lacks")
+    check_run_arguments(len(gt), frame_step, max_frames)
+    n_frames = len(gt) if max_frames is None else min(len(gt), max_frames + 1)
     idx = list(range(0, n_frames, frame_step))
     dataset.check_frames(obj, img_variant, idx)
     frame = dataset.frame(obj, img_variant, idx[0])
@@ -155,31 +159,75 @@ def run_sequence(tracker, dataset: RbotDataset, obj: str, variant: str, frame_st
                    "confidence": conf, "lost": lost, "T_est": est})
 
 
+def check_run_arguments(n_frames: int, frame_step: int, max_frames: int | None) -> None:
+    """Refuse a frame step or frame limit that scores no frame of an n_frames sequence."""
+    for name, v in (("frame_step", frame_step), ("max_frames", max_frames)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer))):
+            raise InputError(f"{name} must be an integer, got {v!r}")
+    if frame_step < 1:
+        raise InputError(f"frame step must be >= 1 (1 = every frame), got {frame_step}")
+    if max_frames is not None and max_frames < 1:
+        raise InputError(f"max frames must be >= 1, got {max_frames}")
+    if frame_step >= n_frames:
+        raise InputError(f"frame step {frame_step} leaves no frame to score: the sequence has {n_frames} frames "
+                         f"(frame 0 initialises); use a step below {n_frames}")
+
+
+def sequences(ds, objects=None, variants=None) -> list[tuple[str, str]]:
+    """(object, variant) pairs to run: every object's variants, or the requested subset (RBOT's
+    MODELED variant is run for RBOT datasets with an occluder)."""
+    have = ds.objects
+    if not have:
+        raise DatasetError(f"{ds.root}: the dataset holds no objects (no meshes/sequences found)")
+    objects = list(objects) if objects else have
+    unknown = [o for o in objects if o not in have]
+    if unknown:
+        raise InputError(f"objects {unknown} are not in {ds.root}; it holds {have}")
+    pairs = []
+    for o in objects:
+        avail = ds.variants_of(o)
+        if ds.format == "rbot" and ds.poses_second is not None:
+            avail = avail + [MODELED]
+        want = list(variants) if variants else ds.variants_of(o)
+        bad = [v for v in want if v not in avail]
+        if bad:
+            raise InputError(f"variants {bad} are not available for {o}; use {avail}")
+        pairs += [(o, v) for v in want]
+    return pairs
+
+
 def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 1, out_dir=None,
              make_vertices=None, progress: bool = True, label: str = "tracker", resets: bool = True,
-             max_frames: int | None = None) -> list[RunResult]:
+             max_frames: int | None = None, format: str = "auto") -> list[RunResult]:
     """Run `make_tracker(dataset, obj, variant)` over objects x variants and write the report.
 
+    root: a dataset (RBOT, BCOT or BOP layout; `format` 'auto' detects it) or an opened dataset.
     variants may include MODELED ('d_occlusion_modeled'); the factory then returns a two-body tracker.
     make_vertices(dataset, obj) -> ((N, 3) vertices in metres, diameter) enables ADD."""
-    ds = RbotDataset(root)
-    objects = list(objects) if objects else ds.objects
-    variants = list(variants) if variants else list(VARIANTS)
-    n_per = len(range(0, ds.n_frames if max_frames is None else min(ds.n_frames, max_frames + 1), frame_step)) - 1
+    ds = root if hasattr(root, "poses_of") else open_dataset(root, format)
+    pairs = sequences(ds, objects, variants)
+    lengths = [len(ds.poses_of(o, "d_occlusion" if v == MODELED else v)) for o, v in pairs]
+    for n in lengths:
+        check_run_arguments(n, frame_step, max_frames)
+    if out_dir is not None:
+        from .safefile import check_output_dir
+
+        check_output_dir(out_dir, what="report folder")
+    n_total = sum(len(range(0, n if max_frames is None else min(n, max_frames + 1), frame_step)) - 1 for n in lengths)
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=n_per * len(objects) * len(variants), desc=f"evaluate {label}", unit="frame")
+        bar = tqdm(total=n_total, desc=f"evaluate {label}", unit="frame")
     results = []
-    for obj in objects:
-        verts = diam = None
-        if make_vertices is not None:
-            verts, diam = make_vertices(ds, obj)
-        for v in variants:
-            tracker = make_tracker(ds, obj, v)
-            results.append(run_sequence(tracker, ds, obj, v, frame_step, verts, diam, progress=bar, resets=resets,
-                                        max_frames=max_frames))
+    vertices = {}
+    for obj, v in pairs:
+        if make_vertices is not None and obj not in vertices:
+            vertices[obj] = make_vertices(ds, obj)
+        verts, diam = vertices.get(obj, (None, None))
+        tracker = make_tracker(ds, obj, v)
+        results.append(run_sequence(tracker, ds, obj, v, frame_step, verts, diam, progress=bar, resets=resets,
+                                    max_frames=max_frames))
     if bar is not None:
         bar.close()
     if out_dir is not None:
@@ -187,10 +235,17 @@ def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 
     return results
 
 
+def _variant_order(results) -> list[str]:
+    """RBOT's variants in RBOT's order, then any other (BCOT/BOP scenes) in sorted order."""
+    seen = {r.variant for r in results}
+    known = [v for v in list(VARIANTS) + [MODELED] if v in seen]
+    return known + sorted(seen - set(known))
+
+
 def markdown_table(results: list[RunResult], key: str = "success_5", scale: float = 100.0, fmt: str = "{:.1f}") -> str:
     """Objects x variants table of `key` with per-variant means and the overall mean."""
     objects = sorted({r.object for r in results})
-    variants = [v for v in list(VARIANTS) + [MODELED] if any(r.variant == v for r in results)]
+    variants = _variant_order(results)
     get = {(r.object, r.variant): getattr(r, key) * scale for r in results}
     lines = ["| object | " + " | ".join(variants) + " | mean |", "|---" * (len(variants) + 2) + "|"]
     for o in objects:
@@ -273,7 +328,7 @@ def plot_results(results: list[RunResult], out: Path) -> None:
     fig.tight_layout()
     fig.savefig(out / "success_per_frame.png", dpi=110)
     plt.close(fig)
-    variants = [v for v in list(VARIANTS) + [MODELED] if any(r.variant == v for r in results)]
+    variants = _variant_order(results)
     fig, ax = plt.subplots(figsize=(7, 3.5))
     means = [100 * np.mean([r.success_5 for r in results if r.variant == v]) for v in variants]
     ax.bar(range(len(variants)), means, color="tab:blue")

@@ -8,7 +8,13 @@ import numpy as np
 
 from .errors import InputError
 
-_ORTHO_TOL = 1e-6
+#: Largest max|R^T R - I| accepted as a rotation written with limited precision.  Rounding a rotation
+#: to 5 significant digits (or 5 decimals) leaves at most 3e-5 (each entry off by <= 5e-6, each entry
+#: of R^T R a sum of three such products); 6 decimals (RBOT, BCOT) leave <= 3e-6.  Accepted rotations
+#: are projected to the nearest rotation (SVD); beyond this the matrix is refused with a likely cause.
+ROTATION_TOLERANCE = 1e-4
+#: Below this the rotation is used as given (round-off of rbot's own arithmetic).
+_EXACT = 1e-12
 _BOTTOM = np.array([0.0, 0.0, 0.0, 1.0])
 
 
@@ -102,13 +108,56 @@ def rotation_angle(R: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)))
 
 
+def _rotation_cause(R: np.ndarray, err: float) -> str:
+    """A likely reason why a 3x3 matrix that should be a rotation is not one."""
+    if np.abs(R).max() > 1.5:
+        return ("its entries reach %.3g: is it a matrix of angles (degrees?) or a pose with the translation "
+                "in the rotation block? pass a rotation matrix" % np.abs(R).max())
+    s = np.linalg.svd(R, compute_uv=False)
+    if s.max() - s.min() < 1e-3 and abs(s.mean() - 1.0) > 1e-3:
+        return f"it is a rotation scaled by {s.mean():.6g}: remove the scale (a mesh unit baked into the pose?)"
+    if s.min() < 1e-6:
+        return "it is singular (a row or column is zero or repeated): is the matrix complete?"
+    return ("it has scale or shear (singular values %s); rotations written as text need at least 5 "
+            "significant digits" % np.array2string(s, precision=4))
+
+
+def check_rotation(R, name: str = "rotation", tolerance: float = ROTATION_TOLERANCE) -> np.ndarray:
+    """Validate a 3x3 rotation given with limited precision and return the nearest rotation (float64).
+
+    Accepted when max|R^T R - I| <= tolerance (default ROTATION_TOLERANCE, which covers rotations
+    written with 5 significant digits) and det > 0; refused with InputError naming the measured
+    error and the likely cause otherwise.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    err = float(np.abs(R.T @ R - np.eye(3)).max())
+    if not np.isfinite(err) or err > tolerance:
+        raise InputError(f"{name} is not orthonormal: max |R^T R - I| = {err:.2e} (rbot accepts up to "
+                         f"{tolerance:.0e}); {_rotation_cause(R, err)}")
+    if np.linalg.det(R) < 0:
+        raise InputError(f"{name} has det -1 (a reflection, e.g. a left-handed axis convention or a mirrored "
+                         "mesh); pass a proper rotation")
+    return R.copy() if err <= _EXACT else orthonormalize(R)
+
+
 def check_pose(T, name: str = "T_camera_body") -> np.ndarray:
     """Validate a rigid 4x4 pose and return it as a new float64 array.
 
-    Raises InputError when T is not 4x4, not a real floating array, not finite, has a
-    bottom row other than (0, 0, 0, 1), or a rotation that is not orthonormal with det +1.
+    Raises InputError when T is not 4x4, not a real floating array, not finite, has a bottom row
+    other than (0, 0, 0, 1), or a rotation that is not orthonormal with det +1 to within
+    ROTATION_TOLERANCE. A rotation within the tolerance (e.g. written as text with 6 decimals)
+    is replaced by the nearest rotation.
     """
+    if isinstance(T, (list, tuple)):
+        try:
+            T = np.array(T, dtype=np.float64)
+        except (ValueError, TypeError):
+            raise InputError(f"{name} must be a 4x4 matrix of numbers (a ragged or non-numeric nested list was "
+                             "given)") from None
     arr = np.asarray(T)
+    if arr.shape == (3, 4):
+        raise InputError(f"{name} is 3x4 ([R|t]); rbot poses are 4x4: append the row (0, 0, 0, 1), "
+                         "e.g. np.vstack([T, [0, 0, 0, 1]])")
     if arr.shape != (4, 4):
         raise InputError(f"{name} must be a 4x4 homogeneous pose matrix, got shape {arr.shape}")
     if not np.issubdtype(arr.dtype, np.floating):
@@ -117,14 +166,11 @@ def check_pose(T, name: str = "T_camera_body") -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name} contains NaN or infinite values")
     if np.abs(arr[3] - _BOTTOM).max() > 1e-9:
-        raise InputError(f"{name} must have bottom row (0, 0, 0, 1), got {arr[3].tolist()}")
-    R = arr[:3, :3]
-    err = np.abs(R.T @ R - np.eye(3)).max()
-    if err > _ORTHO_TOL:
-        raise InputError(f"{name} rotation is not orthonormal (max |R^T R - I| = {err:.2e}); "
-                         "pass a rigid transform (no scale or shear)")
-    if np.linalg.det(R) < 0:
-        raise InputError(f"{name} rotation has det -1 (a reflection); pass a proper rotation")
+        hint = ""
+        if np.abs(arr[:3, 3]).max() < 1e-12 and np.abs(arr[3, :3]).max() > 0:
+            hint = "; the translation is in the bottom row: the matrix looks transposed (pass T.T)"
+        raise InputError(f"{name} must have bottom row (0, 0, 0, 1), got {arr[3].tolist()}{hint}")
+    arr[:3, :3] = check_rotation(arr[:3, :3], f"{name} rotation")
     return arr
 
 

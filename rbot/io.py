@@ -11,24 +11,53 @@ from .body import parse_unit
 from .camera import Intrinsics
 from .errors import InputError
 from .geometry import check_pose
+from .safefile import natural_key
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
 
 
-def _read_mapping(path: Path) -> dict:
-    text = path.read_text()
-    if path.suffix.lower() == ".json" or text.lstrip().startswith("{"):
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"{path}: invalid JSON ({exc})") from None
+def read_text(path, what: str = "text", error=InputError) -> str:
+    """The text of a small numeric file: UTF-8 (with or without BOM), else Latin-1 (every byte is a
+    character, so a comment in another encoding cannot stop a reader); binary files are refused."""
+    path = Path(path)
+    if not path.exists():
+        raise error(f"{what} file not found: {path}")
+    if not path.is_file():
+        raise error(f"{what} path is not a file: {path}")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise error(f"cannot read {what} file {path}: {exc.strerror or exc}") from None
+    if b"\x00" in data[:65536]:
+        raise error(f"{path} is a binary file, not a {what} text file")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return data.decode("latin-1")
+
+
+def _parse_json(path: Path, text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: invalid JSON ({exc})") from None
+    except RecursionError:
+        raise InputError(f"{path}: JSON nested too deeply") from None
+
+
+def _read_mapping(path: Path, text: str) -> dict:
+    if path.suffix.lower() == ".json" or text.lstrip().startswith(("{", "[")):
+        d = _parse_json(path, text)
+        if not isinstance(d, dict):
+            raise InputError(f"{path}: expected a JSON object {{...}}, got {type(d).__name__} {str(d)[:40]}")
+        return d
     out = {}
     for lineno, line in enumerate(text.splitlines(), 1):  # flat YAML: "key: value"
         line = line.split("#", 1)[0].strip()
-        if not line:
+        if not line or line == "---":
             continue
         if ":" not in line:
-            raise InputError(f"{path}:{lineno}: expected 'key: value', got {line!r}")
+            raise InputError(f"{path}:{lineno}: expected 'key: value', got {line[:60]!r}")
         k, v = line.split(":", 1)
         v = v.strip()
         try:
@@ -38,75 +67,200 @@ def _read_mapping(path: Path) -> dict:
     return out
 
 
-def read_camera_file(path) -> Intrinsics:
-    """Camera file with fx, fy, cx, cy, width, height (pixel centres at integers, OpenCV axes)."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"camera file not found: {path}")
-    d = _read_mapping(path)
-    missing = [k for k in ("fx", "fy", "cx", "cy", "width", "height") if k not in d]
-    if missing:
-        raise InputError(f"{path}: missing {missing}; a camera file needs fx, fy, cx, cy, width, height")
+_K_KEYS = ("camera_matrix", "K", "cameraMatrix", "intrinsic_matrix", "cam_K")
+_DIST_KEYS = ("distortion", "distortion_coefficients", "dist_coeffs", "distCoeffs", "D", "dist")
+_SIZE_KEYS = (("width", "height"), ("image_width", "image_height"))
+
+
+def _read_opencv_storage(path: Path, text: str) -> dict:
+    """The nodes of an OpenCV FileStorage file (YAML or XML as cv2.FileStorage writes them)."""
+    import cv2
+
     try:
-        return Intrinsics(float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]), d["width"], d["height"])
-    except (TypeError, ValueError) as exc:
+        fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+    except cv2.error as exc:
+        raise InputError(f"{path}: not a readable OpenCV FileStorage file ({str(exc).strip().splitlines()[-1]})") from None
+    try:
+        if not fs.isOpened():
+            raise InputError(f"{path}: not a readable OpenCV FileStorage file")
+        out = {}
+        for key in _K_KEYS + _DIST_KEYS + tuple(k for pair in _SIZE_KEYS for k in pair) + ("fx", "fy", "cx", "cy"):
+            node = fs.getNode(key)
+            if node.empty():
+                continue
+            if node.isMap() and not node.getNode("data").empty() or node.type() == cv2.FILE_NODE_MAP:
+                m = node.mat()
+                out[key] = None if m is None else m.reshape(-1).tolist()
+            elif node.isSeq():
+                out[key] = [node.at(i).real() for i in range(node.size())]
+            elif node.isReal() or node.isInt():
+                out[key] = node.real()
+            else:
+                m = node.mat()
+                out[key] = None if m is None else m.reshape(-1).tolist()
+        return out
+    finally:
+        fs.release()
+
+
+def _number(path, key, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(f"{path}: {key} must be a number, got {v!r}")
+    return v
+
+
+def read_camera_file(path) -> Intrinsics:
+    """Camera file -> Intrinsics (pixel centres at integers, OpenCV axes).
+
+    Accepted: JSON or flat YAML with fx, fy, cx, cy (or K / camera_matrix: 9 numbers row-major),
+    width, height (or image_width, image_height) and optional distortion (OpenCV order k1 k2 p1
+    p2 [k3 ...], as a list under distortion / dist_coeffs / D, or as keys k1 k2 p1 p2 k3); and
+    OpenCV's own calibration files as cv2.FileStorage writes them (YAML with %YAML:1.0, or XML):
+    camera_matrix, distortion_coefficients, image_width, image_height."""
+    path = Path(path)
+    text = read_text(path, "camera")
+    head = text.lstrip()[:200]
+    if head.startswith("%YAML") or head.startswith("<?xml") or "<opencv_storage>" in head:
+        d = _read_opencv_storage(path, text)
+    else:
+        d = _read_mapping(path, text)
+    kkey = next((k for k in _K_KEYS if k in d), None)
+    try:
+        if kkey is not None:
+            K = np.asarray(d[kkey], dtype=np.float64).reshape(-1)
+            if K.size != 9:
+                raise InputError(f"{path}: {kkey} must hold 9 numbers (3x3 row-major), got {K.size}")
+            fx, fy, cx, cy = K[0], K[4], K[2], K[5]
+            if K[1] != 0 or K[3] != 0 or K[6] != 0 or K[7] != 0 or K[8] != 1:
+                raise InputError(f"{path}: {kkey} must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], got {K.tolist()}")
+        else:
+            missing = [k for k in ("fx", "fy", "cx", "cy") if k not in d]
+            if missing:
+                raise InputError(f"{path}: missing {missing}; a camera file needs fx, fy, cx, cy (or K), width, height")
+            fx, fy, cx, cy = (_number(path, k, d[k]) for k in ("fx", "fy", "cx", "cy"))
+        size = next(((d[a], d[b]) for a, b in _SIZE_KEYS if a in d and b in d), None)
+        if size is None:
+            raise InputError(f"{path}: missing the image size; a camera file needs width and height "
+                             "(or image_width and image_height)")
+        w, h = (_number(path, "width", size[0]), _number(path, "height", size[1]))
+        dkey = next((k for k in _DIST_KEYS if k in d), None)
+        if dkey is not None:
+            dist = d[dkey]
+            if dist is None:
+                dist = ()
+            if not isinstance(dist, (list, tuple)):
+                raise InputError(f"{path}: {dkey} must be a list of OpenCV distortion coefficients, got {dist!r}")
+            dist = [_number(path, dkey, x) for x in dist]
+        else:
+            named = [k for k in ("k1", "k2", "p1", "p2", "k3") if k in d]
+            dist = [_number(path, k, d.get(k, 0.0)) for k in ("k1", "k2", "p1", "p2", "k3")] if named else []
+            if dist and "k3" not in d:
+                dist = dist[:4]
+        return Intrinsics(fx, fy, cx, cy, w, h, tuple(dist))
+    except InputError as exc:
+        msg = str(exc)
+        raise InputError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InputError(f"{path}: {exc}") from None
 
 
 def write_camera_file(path, cam: Intrinsics) -> None:
-    Path(path).write_text(json.dumps(cam.to_dict(), indent=1) + "\n")
+    atomic_write_text(path, json.dumps(cam.to_dict(), indent=1) + "\n")
+
+
+def _pose_numbers(path, vals) -> np.ndarray:
+    """A pose given as nested lists / a flat list -> (4, 4) in file units; [R|t] 3x4 accepted."""
+    try:
+        arr = np.array(vals, dtype=np.float64)
+    except (ValueError, TypeError):
+        raise InputError(f"{path}: T_camera_body must be a 4x4 (or 3x4 [R|t]) matrix of numbers or 12/16 numbers; "
+                         f"got a ragged or non-numeric value {str(vals)[:60]}") from None
+    if arr.shape in ((4, 4), (16,)):
+        return arr.reshape(4, 4).copy()
+    if arr.shape == (3, 4):
+        T = np.eye(4)
+        T[:3] = arr
+        return T
+    if arr.shape == (12,):
+        T = np.eye(4)
+        T[:3, :3] = arr[:9].reshape(3, 3)
+        T[:3, 3] = arr[9:]
+        return T
+    raise InputError(f"{path}: expected 12 numbers (r11..r33 tx ty tz), 16 (4x4 row-major), a 4x4 or a 3x4 [R|t] "
+                     f"matrix, got shape {arr.shape}")
 
 
 def read_pose_file(path, unit="m") -> np.ndarray:
-    """4x4 T_camera_body (metres) from JSON {"T_camera_body": 4x4 or 12 numbers, "unit": "mm"} or a
-    text file of 16 (4x4 row-major) or 12 (r11..r33 tx ty tz) numbers in `unit`."""
+    """4x4 T_camera_body (metres) from JSON {"T_camera_body": 4x4, 3x4, 12 or 16 numbers, "unit": "mm"}
+    or a text file of 16 (4x4 row-major) or 12 (r11..r33 tx ty tz) numbers in `unit`, separated by
+    spaces, tabs, commas or semicolons, with '#' comment lines allowed (as np.savetxt writes them).
+    Rotations written with limited precision are projected to the nearest rotation (check_pose)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"pose file not found: {path}")
-    text = path.read_text()
-    if path.suffix.lower() == ".json" or text.lstrip().startswith("{"):
-        d = _read_mapping(path)
+    text = read_text(path, "pose")
+    if path.suffix.lower() == ".json" or text.lstrip().startswith(("{", "[")):
+        d = _parse_json(path, text)
+        if isinstance(d, list):
+            d = {"T_camera_body": d}
+        if not isinstance(d, dict):
+            raise InputError(f"{path}: a JSON pose file holds {{\"T_camera_body\": [[...], ...], \"unit\": \"m\"}}, "
+                             f"got {type(d).__name__}")
         if "T_camera_body" not in d:
-            raise InputError(f"{path}: JSON pose files need a 'T_camera_body' entry")
-        vals = np.asarray(d["T_camera_body"], dtype=np.float64).reshape(-1)
+            raise InputError(f"{path}: JSON pose files need a 'T_camera_body' entry (found {sorted(d)[:5]})")
+        T = _pose_numbers(path, d["T_camera_body"])
         unit = d.get("unit", unit)
     else:
+        body = " ".join(line.split("#", 1)[0] for line in text.splitlines())
+        words = body.replace(",", " ").replace(";", " ").split()
         try:
-            vals = np.array([float(x) for x in text.replace(",", " ").split()])
+            vals = [float(x) for x in words]
         except ValueError:
-            raise InputError(f"{path}: a text pose file holds 12 or 16 numbers") from None
+            bad = next(w for w in words if not _is_float(w))
+            raise InputError(f"{path}: a text pose file holds 12 or 16 numbers; {bad[:30]!r} is not a number "
+                             "(comment lines start with #)") from None
+        T = _pose_numbers(path, vals)
     scale = parse_unit(unit)
-    if vals.size == 16:
-        T = vals.reshape(4, 4).copy()
-    elif vals.size == 12:
-        T = np.eye(4)
-        T[:3, :3] = vals[:9].reshape(3, 3)
-        T[:3, 3] = vals[9:]
-    else:
-        raise InputError(f"{path}: expected 12 or 16 numbers, got {vals.size}")
     T[:3, 3] *= scale
     T = check_pose(T, f"pose in {path}")
     if T[2, 3] <= 0:
-        raise InputError(f"{path}: the body is behind the camera (z = {T[2, 3]:.3f} m)")
+        raise InputError(f"{path}: the body is behind the camera (z = {T[2, 3]:.3f} m); T_camera_body maps body "
+                         "points into the camera frame (OpenCV axes, z forward): is it T_body_camera (invert it)?")
     if T[2, 3] > 50:
         raise InputError(f"{path}: the body is {T[2, 3]:.0f} m away; is the translation in millimetres? "
                          "pass --pose-unit mm")
     return T
 
 
+def _is_float(w: str) -> bool:
+    try:
+        float(w)
+        return True
+    except ValueError:
+        return False
+
+
 def write_pose_file(path, T: np.ndarray) -> None:
-    Path(path).write_text(json.dumps({"T_camera_body": np.asarray(T).tolist(), "unit": "m"}) + "\n")
+    atomic_write_text(path, json.dumps({"T_camera_body": np.asarray(T).tolist(), "unit": "m"}) + "\n")
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """Write text to `path` through a temporary file in the same folder, renamed into place."""
+    from .safefile import atomic_path
+
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(text)
+    return Path(path)
 
 
 class FrameSource:
-    """Iterates RGB uint8 frames from a video file, a folder of images (sorted by name) or a live
-    camera index."""
+    """Iterates RGB uint8 frames from a video file, a folder of images (in natural order: 2.png
+    before 10.png) or a live camera index. A video that stops decoding early raises InputError."""
 
     def __init__(self, source, camera_index: int | None = None):
         import cv2
 
         self._cap = None
         self._files = None
+        self._path = None
         if camera_index is not None:
             self._cap = cv2.VideoCapture(int(camera_index))
             if not self._cap.isOpened():
@@ -115,10 +269,11 @@ class FrameSource:
             return
         p = Path(source)
         if p.is_dir():
-            self._files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+            self._files = sorted((f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES), key=natural_key)
             if not self._files:
                 raise InputError(f"no images ({', '.join(sorted(IMAGE_SUFFIXES))}) in {p}")
         elif p.is_file():
+            self._path = p
             self._cap = cv2.VideoCapture(str(p))
             if not self._cap.isOpened():
                 raise InputError(f"cannot open video {p} (unsupported codec or not a video)")
@@ -151,12 +306,18 @@ class FrameSource:
             for f in self._files:
                 img = cv2.imread(str(f), cv2.IMREAD_COLOR)
                 if img is None:
-                    raise InputError(f"cannot decode image {f}")
+                    raise InputError(f"cannot decode image {f} (damaged, or not an image)")
                 yield np.ascontiguousarray(img[..., ::-1])
         else:
+            expected = len(self) if self._path is not None else 0
+            n = 0
             while True:
                 ok, img = self._cap.read()
                 if not ok:
                     break
+                n += 1
                 yield np.ascontiguousarray(img[..., ::-1])
             self._cap.release()
+            if self._path is not None and (n == 0 or (expected > 1 and n < expected - 1)):
+                raise InputError(f"video {self._path} stopped decoding after {n} of {expected} frames: the file is "
+                                 "damaged or truncated (re-encode it, e.g. ffmpeg -i in.mp4 out.mp4)")

@@ -60,19 +60,56 @@ def image_strip(frames, columns: int = 4, width: int = 320) -> np.ndarray:
 
 
 class VideoWriter:
-    """MP4 (mp4v) writer for RGB frames."""
+    """MP4 (mp4v) writer for RGB frames. The video is written to a temporary file beside `path`
+    and renamed onto `path` by close(); abort() (or close after an error) leaves `path` untouched."""
 
     def __init__(self, path, width: int, height: int, fps: float = 30.0):
+        import os
+        import tempfile
+        from pathlib import Path
+
         import cv2
 
-        self._w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=self.path.suffix or ".mp4",
+                                   dir=self.path.parent)
+        os.close(fd)
+        self._tmp = Path(tmp)
+        self._w = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
         if not self._w.isOpened():
             from .errors import InputError
 
-            raise InputError(f"cannot open video writer for {path}")
+            self._tmp.unlink(missing_ok=True)
+            raise InputError(f"cannot open a video writer for {path} (use a .mp4 or .avi name)")
 
     def write(self, rgb: np.ndarray):
         self._w.write(np.ascontiguousarray(rgb[..., ::-1]))
 
     def close(self):
+        """Finish the video and move it onto its path."""
+        import os
+
         self._w.release()
+        if self._tmp is not None:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self._tmp, 0o666 & ~umask)
+            os.replace(self._tmp, self.path)
+            self._tmp = None
+
+    def abort(self):
+        """Drop the partial video; the file at `path` (if any) stays as it was."""
+        self._w.release()
+        if self._tmp is not None:
+            self._tmp.unlink(missing_ok=True)
+            self._tmp = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import tempfile
 import time
 import zipfile
 from dataclasses import asdict, dataclass, fields
@@ -162,11 +164,10 @@ class Templates:
         arrays = self._arrays()
         header = self.header()
         header["arrays_sha256"] = _checksum(arrays)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
+        from .safefile import atomic_path
+
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez_compressed(fh, header=np.array(json.dumps(header)), **arrays)
-        tmp.replace(path)
         return path
 
     @classmethod
@@ -178,15 +179,27 @@ class Templates:
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError, zipfile.LargeZipFile) as exc:
+        except Exception as exc:  # zipfile, zlib, numpy and OS errors of a damaged file: any of them
             raise TemplateFileError(f"template file {path} is truncated or corrupted ({type(exc).__name__}: "
                                     f"{exc}); delete it and run `rbot precompute` again") from exc
+        try:
+            return cls._from_data(path, data, body, config)
+        except TemplateFileError:
+            raise
+        except Exception as exc:  # a header or array that decodes but makes no sense
+            raise TemplateFileError(f"template file {path} is corrupted ({type(exc).__name__}: {exc}); "
+                                    "delete it and run `rbot precompute` again") from exc
+
+    @classmethod
+    def _from_data(cls, path, data, body, config) -> "Templates":
         if "header" not in data:
             raise TemplateFileError(f"{path} is not an rbot template file (no header)")
         try:
             header = json.loads(str(data.pop("header")))
         except json.JSONDecodeError as exc:
             raise TemplateFileError(f"{path}: header is not valid JSON ({exc}); regenerate the file") from exc
+        if not isinstance(header, dict):
+            raise TemplateFileError(f"{path}: header is not a JSON object; regenerate the file")
         if header.get("format") != FORMAT_NAME:
             raise TemplateFileError(f"{path} is not an rbot template file (format {header.get('format')!r})")
         if header.get("version") != FORMAT_VERSION:
@@ -523,28 +536,77 @@ def generate_templates(body, config: TemplateConfig = TemplateConfig(), progress
                      generation_seconds=time.perf_counter() - start_time)
 
 
-def load_or_generate(body, config: TemplateConfig = TemplateConfig(), path=None, progress: bool = False) -> Templates:
-    """Load cached templates from `path` if they match body and config, else generate and save them."""
+def load_or_generate(body, config: TemplateConfig = TemplateConfig(), path=None, progress: bool = False,
+                     replace_stale: bool = False) -> Templates:
+    """Templates of `body` from the file `path` if it exists, else generated (and saved to `path`).
+
+    A file the user named (replace_stale=False, the default) is never overwritten: if it is
+    damaged, or was made for another mesh, other parameters or by an older generator, this raises
+    TemplateFileError saying so. A cache file (replace_stale=True, as cached_templates uses) is
+    regenerated and replaced in all those cases.
+    """
     if path is not None:
         path = Path(path)
         if path.exists():
+            if path.is_dir():
+                raise TemplateFileError(f"{path} is a folder, not a template file")
             try:
                 t = Templates.load(path, body=body, config=config)
-                if t.generator_revision == GENERATOR_REVISION:
-                    return t
+                if t.generator_revision != GENERATOR_REVISION:
+                    raise TemplateFileError(
+                        f"{path} was made by an older template generator (revision {t.generator_revision}, this "
+                        f"rbot writes {GENERATOR_REVISION}); regenerate it with `rbot precompute`")
+                return t
             except TemplateFileError:
-                pass  # stale or damaged cache: regenerate below
+                if not replace_stale:
+                    raise
     t = generate_templates(body, config, progress=progress)
     if path is not None:
         t.save(path)
     return t
 
 
+def cached_templates(body, config: TemplateConfig = TemplateConfig(), progress: bool = False) -> Templates:
+    """Templates from rbot's cache (default_cache_path), generated and stored there when missing,
+    stale or damaged.  An unwritable cache folder is reported on stderr; the templates are still
+    returned (generated again next time)."""
+    path = default_cache_path(body, config)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        writable = os.access(path.parent, os.W_OK)
+    except OSError:
+        writable = False
+    if not writable:
+        if path.is_file():
+            try:
+                return Templates.load(path, body=body, config=config)
+            except TemplateFileError:
+                pass
+        import sys
+
+        print(f"rbot: warning: cannot write the template cache {path.parent}; templates are generated but not "
+              "kept (set RBOT_CACHE to a writable folder)", file=sys.stderr)
+        return generate_templates(body, config, progress=progress)
+    try:
+        return load_or_generate(body, config, path, progress=progress, replace_stale=True)
+    except OSError as exc:
+        import sys
+
+        print(f"rbot: warning: cannot write the template cache {path} ({exc}); set RBOT_CACHE to a writable "
+              "folder", file=sys.stderr)
+        return generate_templates(body, config, progress=progress)
+
+
 def default_cache_path(body, config: TemplateConfig) -> Path:
     """Cache file next to nothing in particular: ~/.cache/rbot/<name>-<hash>-<config>.npz."""
-    import os
-
-    root = Path(os.environ.get("RBOT_CACHE", Path.home() / ".cache" / "rbot"))
+    env = os.environ.get("RBOT_CACHE")
+    if env:
+        root = Path(env)
+    else:
+        try:
+            root = Path.home() / ".cache" / "rbot"
+        except RuntimeError:  # no HOME and no password entry
+            root = Path(tempfile.gettempdir()) / "rbot-cache"
     c = config
     tag = f"n{c.n_divides}-p{c.n_points}-r{c.sphere_radius:g}-s{c.image_size}-seed{c.seed}-g{GENERATOR_REVISION}"
     return root / f"{body.name}-{body.mesh_hash[:16]}-{tag}.npz"

@@ -83,22 +83,42 @@ class TrackerConfig:
             if not cond:
                 raise InputError(f"TrackerConfig: {msg}")
 
-        for name in ("n_lines", "n_bins", "function_length", "distribution_length", "n_corr_iterations",
-                     "n_update_iterations", "n_global_iterations", "min_valid_lines"):
-            v = getattr(self, name)
-            need(isinstance(v, (int, np.integer)) and not isinstance(v, bool), f"{name} must be an integer, got {v!r}")
-        need(self.n_lines >= 1, "n_lines must be >= 1")
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.type in ("int", int) or f.name == "recovery_max_hypotheses":
+                need(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)),
+                     f"{f.name} must be an integer, got {v!r}")
+            elif f.type in ("float", float):
+                need(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)),
+                     f"{f.name} must be a number, got {v!r}")
+                need(np.isfinite(v), f"{f.name} must be finite, got {v!r}")
+            elif f.type in ("bool", bool):
+                need(isinstance(v, (bool, np.bool_)), f"{f.name} must be True or False, got {v!r} "
+                     "(a string such as 'false' is not a boolean)")
+            elif f.type in ("tuple", tuple):
+                ok = isinstance(v, (list, tuple, np.ndarray)) and all(
+                    isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+                    and np.isfinite(x) for x in v)
+                need(ok, f"{f.name} must be a sequence of numbers, got {v!r}")
+        need(1 <= self.n_lines <= 10000, "n_lines must be in 1..10000")
+        need(1 <= self.min_valid_lines <= self.n_lines,
+             f"min_valid_lines must be in 1..n_lines ({self.n_lines}), got {self.min_valid_lines}")
+        need(self.function_length <= 256 and self.distribution_length <= 256,
+             "function_length and distribution_length must be <= 256 segments")
+        need(self.n_corr_iterations <= 100 and self.n_update_iterations <= 100, "iteration counts must be <= 100")
         need(self.n_bins in (2, 4, 8, 16, 32, 64), f"n_bins must be a power of two in 2..64, got {self.n_bins}")
         for name in ("learning_rate_f", "learning_rate_b"):
             need(0.0 < getattr(self, name) <= 1.0, f"{name} must be in (0, 1]")
-        need(self.unconsidered_line_length >= 0, "unconsidered_line_length must be >= 0")
-        need(self.considered_line_length >= 1, "considered_line_length must be >= 1")
+        need(0 <= self.unconsidered_line_length <= 100, "unconsidered_line_length must be in 0..100 px")
+        need(1 <= self.considered_line_length <= 1000, "considered_line_length must be in 1..1000 px "
+             f"(SRT3D uses 18), got {self.considered_line_length}")
         need(self.function_length >= 2 and self.function_length % 2 == 0, "function_length must be even and >= 2")
         need(self.distribution_length >= 2, "distribution_length must be >= 2")
         need(0.0 < self.function_amplitude < 0.5, "function_amplitude must be in (0, 0.5)")
         need(self.function_slope >= 0.0, "function_slope must be >= 0")
+        need(all(int(x) == x for x in self.scales), f"scales must be integers, got {self.scales!r}")
         object.__setattr__(self, "scales", tuple(int(s) for s in self.scales))
-        need(len(self.scales) >= 1 and all(s >= 1 for s in self.scales), "scales must be positive integers")
+        need(len(self.scales) >= 1 and all(1 <= s <= 64 for s in self.scales), "scales must be integers in 1..64")
         object.__setattr__(self, "standard_deviations", tuple(float(s) for s in self.standard_deviations))
         need(all(s > 0 for s in self.standard_deviations), "standard_deviations must be positive")
         need(self.min_continuous_distance >= 0, "min_continuous_distance must be >= 0")
@@ -219,11 +239,23 @@ class Tracker:
     def __init__(self, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig(),
                  backend: str = "auto"):
         """backend: 'numba' (compiled hot loops), 'numpy' (pure numpy), or 'auto' (numba if installed)."""
+        from .templates import Templates
+
         self.backend = _resolve_backend(backend)
+        if not isinstance(templates, Templates):
+            raise InputError(f"Tracker needs rbot.Templates as its first argument, got {type(templates).__name__}; "
+                             "use Tracker.from_mesh(mesh_file, intrinsics, unit_in_metres) to build them from a mesh")
+        if isinstance(config, dict):
+            config = TrackerConfig.from_dict(config)
         if not isinstance(config, TrackerConfig):
             raise InputError(f"config must be a TrackerConfig, got {type(config).__name__}")
         if not isinstance(intrinsics, Intrinsics):
             raise InputError(f"intrinsics must be an rbot.Intrinsics, got {type(intrinsics).__name__}")
+        self._undistort = None
+        if intrinsics.has_distortion:
+            from .undistort import Undistorter
+
+            self._undistort = Undistorter(intrinsics)
         if config.n_lines > templates.n_points:
             raise InputError(f"config.n_lines={config.n_lines} exceeds the {templates.n_points} points per view "
                              "of the templates; lower n_lines or precompute with more points")
@@ -254,33 +286,55 @@ class Tracker:
                   template_config=None, cache=True, T_body_mesh=None, progress: bool = False) -> "Tracker":
         """Build a tracker from a mesh file (or an rbot.Body), loading cached templates when they
         match (cache=True: ~/.cache/rbot or $RBOT_CACHE; a path: that file; False: no cache)."""
-        from .body import Body
-        from .templates import TemplateConfig, default_cache_path, load_or_generate
+        import trimesh
 
-        body = mesh if isinstance(mesh, Body) else Body.from_file(mesh, unit_in_metres, T_body_mesh)
-        tcfg = template_config or TemplateConfig()
-        path = None
+        from .body import Body
+        from .templates import TemplateConfig, cached_templates, load_or_generate
+
+        if isinstance(mesh, Body):
+            body = mesh
+        elif isinstance(mesh, trimesh.Trimesh):
+            body = Body.from_trimesh(mesh, unit_in_metres, T_body_mesh)
+        elif isinstance(mesh, (str, bytes)) or hasattr(mesh, "__fspath__"):
+            body = Body.from_file(mesh, unit_in_metres, T_body_mesh)
+        else:
+            raise InputError(f"mesh must be a mesh file path, a trimesh.Trimesh or an rbot.Body, got "
+                             f"{type(mesh).__name__}")
+        if template_config is None:
+            tcfg = TemplateConfig()
+        elif isinstance(template_config, dict):
+            tcfg = TemplateConfig.from_dict(template_config)
+        elif isinstance(template_config, TemplateConfig):
+            tcfg = template_config
+        else:
+            raise InputError(f"template_config must be a TemplateConfig or a dict of its fields, got "
+                             f"{type(template_config).__name__}")
         if cache is True:
-            path = default_cache_path(body, tcfg)
-        elif cache:
-            path = cache
-        t = load_or_generate(body, tcfg, path, progress=progress)
+            t = cached_templates(body, tcfg, progress=progress)
+        elif cache is False or cache is None:
+            t = load_or_generate(body, tcfg, None, progress=progress)
+        else:
+            t = load_or_generate(body, tcfg, cache, progress=progress)  # the user's file: never overwritten
         tracker = cls(t, intrinsics, config)
         tracker.body = body
         return tracker
 
     # ------------------------------------------------------------------ public API
-    def reset(self, frame=None, T_camera_body=None) -> None:
+    def reset(self, frame=None, T_camera_body=None, _prepared: bool = False) -> None:
         """Forget the colour model, the velocity and the last good pose; with a frame and pose,
         re-initialise the colour model from them."""
+        if frame is None and T_camera_body is not None:
+            raise InputError("reset(None, T_camera_body): the colour model is learnt from a frame at that pose; "
+                             "pass reset(frame, T_camera_body), or reset() to forget everything")
+        if frame is not None:
+            if T_camera_body is None:
+                raise InputError("reset(frame, T_camera_body) needs the pose together with the frame")
+            frame = frame if _prepared else self.prepare_frame(frame)
+            T = check_pose(T_camera_body)  # validated before anything is forgotten
         self.histograms.reset()
         self.motion.reset()
         self._last_good = None
         if frame is not None:
-            if T_camera_body is None:
-                raise InputError("reset(frame, T_camera_body) needs the pose together with the frame")
-            check_frame(frame, self.intrinsics)
-            T = check_pose(T_camera_body)
             if T[2, 3] > 0:
                 self._update_histograms(frame, T)
                 self._last_good = T
@@ -289,7 +343,7 @@ class Tracker:
 
     def track(self, frame, T_camera_body) -> TrackResult:
         """Refine T_camera_body (4x4, the pose predicted for this frame) on `frame` ((H, W, 3) uint8 RGB)."""
-        check_frame(frame, self.intrinsics)
+        frame = self.prepare_frame(frame)
         T_given = check_pose(T_camera_body)
         cfg = self.config
         self.stage_ms = {}
@@ -316,6 +370,11 @@ class Tracker:
         self._after(res)
         return res
 
+    def prepare_frame(self, frame) -> np.ndarray:
+        """Validate a raw frame and undistort it when the intrinsics carry distortion."""
+        check_frame(frame, self.intrinsics)
+        return frame if self._undistort is None else self._undistort(frame)
+
     def _after(self, res):
         if self.config.motion_prediction:
             # full velocity from halfway between the lost threshold and 1, none when lost
@@ -323,7 +382,7 @@ class Tracker:
             quality = 0.0 if res.lost else float(np.clip(2.0 * (res.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1))
             self.motion.update(res.T_camera_body, quality)
         if not res.lost:
-            self._last_good = res.T_camera_body
+            self._last_good = res.T_camera_body.copy()  # the caller owns the returned array
 
     def _iterate_compiled(self, frame, T, n_corr):
         """The same iterations as _iterate, in one compiled call (single body, no profiling)."""
@@ -657,6 +716,9 @@ class MultiTracker:
             raise InputError(f"MultiTracker needs one templates object per body, got {len(bodies)} bodies and "
                              f"{len(templates)} templates")
         configs = list(config) if isinstance(config, (list, tuple)) else [config] * len(bodies)
+        if len(configs) != len(bodies):
+            raise InputError(f"MultiTracker got {len(configs)} configs for {len(bodies)} bodies: pass one "
+                             "TrackerConfig for all, or a list with one per body")
         self.bodies = list(bodies)
         self.trackers = [Tracker(t, intrinsics, c) for t, c in zip(templates, configs)]
         for b, t in zip(self.bodies, templates):
@@ -676,9 +738,23 @@ class MultiTracker:
 
     def reset(self, frame=None, poses=None, which=None):
         """Reset every body's colour model (or only body `which`), re-initialising from frame and poses."""
-        idx = range(self.n_bodies) if which is None else [which]
+        if which is None:
+            idx = list(range(self.n_bodies))
+        elif isinstance(which, (int, np.integer)) and not isinstance(which, bool) and 0 <= which < self.n_bodies:
+            idx = [int(which)]
+        else:
+            raise InputError(f"which must be a body index in 0..{self.n_bodies - 1} or None, got {which!r}")
+        if poses is not None and (not isinstance(poses, (list, tuple)) or len(poses) != self.n_bodies):
+            raise InputError(f"reset needs a list of {self.n_bodies} poses (one per body, in the order of the "
+                             f"bodies), got {type(poses).__name__} of length {len(poses) if hasattr(poses, '__len__') else '?'}")
+        if frame is not None:
+            frame = self.trackers[0].prepare_frame(frame)
+            if poses is None:
+                raise InputError("reset(frame, poses) needs the poses together with the frame")
+            for k in idx:
+                check_pose(poses[k], f"poses[{k}]")  # all validated before any colour model is forgotten
         for k in idx:
-            self.trackers[k].reset(frame, None if poses is None else poses[k])
+            self.trackers[k].reset(frame, None if poses is None else poses[k], _prepared=True)
 
     def _occlusion_for(self, b):
         cam = self.intrinsics
@@ -716,9 +792,10 @@ class MultiTracker:
 
     def track(self, frame, poses) -> list:
         """Refine every body's pose; `poses` is a list of 4x4 T_camera_body, one per body."""
-        if len(poses) != self.n_bodies:
-            raise InputError(f"expected {self.n_bodies} poses, got {len(poses)}")
-        check_frame(frame, self.intrinsics)
+        if not isinstance(poses, (list, tuple)) or len(poses) != self.n_bodies:
+            raise InputError(f"expected a list of {self.n_bodies} poses, got {type(poses).__name__}"
+                             + (f" of length {len(poses)}" if hasattr(poses, "__len__") else ""))
+        frame = self.trackers[0].prepare_frame(frame)
         T0 = [check_pose(T, f"poses[{k}]") for k, T in enumerate(poses)]
         start = [tr.motion.predict(T) if tr.config.motion_prediction else T for tr, T in zip(self.trackers, T0)]
         self._poses = list(start)
@@ -750,18 +827,40 @@ class MultiTracker:
 
 def track(frame, T_camera_body, mesh=None, intrinsics: Intrinsics | None = None, unit_in_metres=1.0,
           tracker: Tracker | None = None, config: TrackerConfig = TrackerConfig()) -> TrackResult:
-    """One-body convenience: refine T_camera_body on frame. Pass a Tracker to keep its colour
-    model across frames, or mesh + intrinsics to build one (templates cached on disk)."""
+    """One-body convenience: refine T_camera_body on frame.
+
+    With tracker=, the call is tracker.track(frame, T_camera_body) (the tracker keeps its colour
+    model across frames). With mesh= and intrinsics=, every call is independent: a fresh tracker
+    learns its colour model from this frame at T_camera_body, then refines the pose; the same
+    arguments always give the same result. Only the templates (immutable) are kept between calls,
+    in memory and on disk; clear the memory copy with rbot.tracker.clear_template_memory()."""
     if tracker is None:
         if mesh is None or intrinsics is None:
             raise InputError("rbot.track needs either tracker= or both mesh= and intrinsics=")
-        key = (str(mesh), intrinsics, unit_in_metres, config)
-        tracker = _TRACKERS.get(key)
-        if tracker is None:
-            tracker = Tracker.from_mesh(mesh, intrinsics, unit_in_metres, config)
-            _TRACKERS.clear()
-            _TRACKERS[key] = tracker
+        key = (str(mesh), _mtime(mesh), intrinsics.pinhole() if isinstance(intrinsics, Intrinsics) else intrinsics,
+               unit_in_metres, config.n_lines if isinstance(config, TrackerConfig) else None)
+        proto = _TEMPLATES.get(key)
+        if proto is None:
+            proto = Tracker.from_mesh(mesh, intrinsics, unit_in_metres, config)
+            _TEMPLATES.clear()
+            _TEMPLATES[key] = proto
+        tracker = Tracker(proto.templates, intrinsics, config)
+        tracker.reset(frame, T_camera_body)
     return tracker.track(frame, T_camera_body)
 
 
-_TRACKERS: dict = {}
+def _mtime(mesh):
+    try:
+        import os
+
+        return os.stat(mesh).st_mtime_ns
+    except (TypeError, OSError, ValueError):
+        return None
+
+
+def clear_template_memory() -> None:
+    """Forget the templates rbot.track(mesh=...) keeps in memory between calls."""
+    _TEMPLATES.clear()
+
+
+_TEMPLATES: dict = {}

@@ -124,9 +124,20 @@ def test_refuses_other_mesh_and_config(tmp_path, box_templates):
 def test_load_or_generate_regenerates_stale_cache(tmp_path, box_templates):
     path = box_templates.save(tmp_path / "cache.npz")
     other = Body.from_trimesh(trimesh.creation.box([0.1, 0.06, 0.05]), 1.0)
-    t = load_or_generate(other, SMALL, path)
+    t = load_or_generate(other, SMALL, path, replace_stale=True)
     assert t.mesh_hash == other.mesh_hash
     assert Templates.load(path).mesh_hash == other.mesh_hash
+
+
+def test_load_or_generate_never_overwrites_a_named_file(tmp_path, box_body, box_templates):
+    path = box_templates.save(tmp_path / "my_part.npz")
+    before = path.read_bytes()
+    other = Body.from_trimesh(trimesh.creation.box([0.1, 0.06, 0.05]), 1.0)
+    with pytest.raises(TemplateFileError, match="another mesh"):
+        load_or_generate(other, SMALL, path)
+    with pytest.raises(TemplateFileError, match="other parameters"):
+        load_or_generate(box_body, TemplateConfig(n_divides=1, n_points=30), path)
+    assert path.read_bytes() == before
 
 
 def test_truncated_and_corrupted(tmp_path, box_templates):
@@ -194,5 +205,8 @@ def test_cache_from_an_older_generator_is_regenerated(tmp_path, box_body, box_te
     old = dataclasses.replace(box_templates, generator_revision=1)
     path = old.save(tmp_path / "old.npz")
     assert Templates.load(path).generator_revision == 1  # still a readable file
-    t = load_or_generate(box_body, SMALL, path)
+    t = load_or_generate(box_body, SMALL, path, replace_stale=True)
     assert t.generator_revision == Templates.load(path).generator_revision > 1
+    old.save(path)
+    with pytest.raises(TemplateFileError, match="older template generator"):
+        load_or_generate(box_body, SMALL, path)  # a file the user named is refused, not replaced

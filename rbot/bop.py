@@ -1,0 +1,198 @@
+"""BOP dataset layout (Hodan et al.; the video scenes of YCB-V are BOP-format video): reading and writing.
+
+    <root>/models/obj_NNNNNN.ply                 meshes in millimetres
+    <root>/<split>/<scene>/scene_camera.json     image id (a string) -> {"cam_K": 9 numbers row-major, ...}
+    <root>/<split>/<scene>/scene_gt.json         image id -> [{"obj_id", "cam_R_m2c" (9), "cam_t_m2c" (3, mm)}]
+    <root>/<split>/<scene>/rgb/NNNNNN.png|.jpg
+
+Scenes may also sit directly under <root> (no split folder). K is used as written (OpenCV: pixel
+centres at integers). A sequence is one object in one scene, over the scene's images in id
+order; an object must appear exactly once in every image of the scene to form a sequence.
+In rbot's evaluation an object is "obj_NNNNNN" and its "variants" are the scenes ("split/scene").
+"""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from .camera import Intrinsics
+from .dataset import _text, poses_from_rows, read_frame
+from .errors import DatasetError, InputError
+
+
+def _load_json(path: Path):
+    try:
+        return json.loads(_text(path, "BOP"))
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{path}: invalid JSON ({exc})") from None
+
+
+def _numbers(path, key, v, n):
+    try:
+        a = np.asarray(v, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise DatasetError(f"{path}: {key} must hold {n} numbers, got {str(v)[:60]}") from None
+    if a.size != n or not np.all(np.isfinite(a)):
+        raise DatasetError(f"{path}: {key} must hold {n} finite numbers, got {a.size}")
+    return a
+
+
+class BopDataset:
+    """A dataset root in the BOP layout (same interface as rbot.dataset.RbotDataset)."""
+
+    format = "bop"
+    mesh_unit = 0.001
+    poses_second = None
+
+    def __init__(self, root):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise DatasetError(f"dataset root not found: {self.root}")
+        scenes = [d for d in sorted(self.root.iterdir()) if (d / "scene_gt.json").is_file()]
+        for split in sorted(self.root.iterdir()):
+            if split.is_dir() and split.name != "models":
+                scenes += [s for s in sorted(split.iterdir()) if s.is_dir() and (s / "scene_gt.json").is_file()]
+        if not scenes:
+            raise DatasetError(f"{self.root} is not in the BOP layout: no [<split>/]<scene>/scene_gt.json")
+        self._scenes = {str(s.relative_to(self.root)): s for s in scenes}
+        self._seq = {}      # (object, scene) -> (ids, rows (N, 12))
+        self.skipped = []   # (object, scene, reason)
+        self._cams = {}
+        for name, folder in self._scenes.items():
+            self._index_scene(name, folder)
+
+    def _index_scene(self, name, folder):
+        path = folder / "scene_gt.json"
+        gt = _load_json(path)
+        if not isinstance(gt, dict) or not gt:
+            raise DatasetError(f"{path}: expected an object of image id -> list of annotations")
+        try:
+            ids = sorted(int(k) for k in gt)
+        except ValueError:
+            raise DatasetError(f"{path}: image ids must be integers written as strings, got {list(gt)[:3]}") from None
+        per_obj = {}
+        for i in ids:
+            anns = gt[str(i)] if str(i) in gt else gt[next(k for k in gt if int(k) == i)]
+            if not isinstance(anns, list):
+                raise DatasetError(f"{path}: image {i}: expected a list of annotations")
+            for a in anns:
+                if not isinstance(a, dict) or not {"obj_id", "cam_R_m2c", "cam_t_m2c"} <= set(a):
+                    raise DatasetError(f"{path}: image {i}: an annotation needs obj_id, cam_R_m2c, cam_t_m2c")
+                row = np.concatenate([_numbers(path, "cam_R_m2c", a["cam_R_m2c"], 9),
+                                      _numbers(path, "cam_t_m2c", a["cam_t_m2c"], 3)])
+                per_obj.setdefault(int(a["obj_id"]), {}).setdefault(i, []).append(row)
+        for oid, by_img in sorted(per_obj.items()):
+            obj = f"obj_{oid:06d}"
+            if len(by_img) != len(ids):
+                self.skipped.append((obj, name, f"visible in {len(by_img)} of {len(ids)} images"))
+            elif any(len(r) != 1 for r in by_img.values()):
+                self.skipped.append((obj, name, "several instances in one image"))
+            else:
+                self._seq[(obj, name)] = (ids, np.array([by_img[i][0] for i in ids]))
+
+    @property
+    def objects(self) -> list[str]:
+        return sorted({o for o, _ in self._seq})
+
+    def variants_of(self, obj: str) -> list[str]:
+        return sorted(sc for o, sc in self._seq if o == obj)
+
+    def _get(self, obj, scene):
+        if (obj, scene) not in self._seq:
+            why = [r for o, s, r in self.skipped if o == obj and s == scene]
+            raise DatasetError(f"no sequence of {obj} in scene {scene}" + (f" ({why[0]})" if why else ""))
+        return self._seq[(obj, scene)]
+
+    def camera_of(self, obj: str, scene: str) -> Intrinsics:
+        if scene not in self._cams:
+            folder = self._scenes[scene]
+            path = folder / "scene_camera.json"
+            cams = _load_json(path)
+            if not isinstance(cams, dict):
+                raise DatasetError(f"{path}: expected an object of image id -> camera")
+            ids, _ = self._get(obj, scene)
+            Ks = []
+            for i in ids:
+                c = cams.get(str(i))
+                if not isinstance(c, dict) or "cam_K" not in c:
+                    raise DatasetError(f"{path}: no cam_K for image {i}")
+                Ks.append(_numbers(path, f"cam_K of image {i}", c["cam_K"], 9))
+            Ks = np.array(Ks)
+            if np.abs(Ks - Ks[0]).max() > 1e-9:
+                raise DatasetError(f"{path}: cam_K changes between images; rbot tracks with one camera per sequence")
+            import cv2
+
+            first = self._image_path(folder, ids[0])
+            img = cv2.imread(str(first), cv2.IMREAD_UNCHANGED)
+            if img is None:
+                raise DatasetError(f"cannot read image {first}")
+            try:
+                self._cams[scene] = Intrinsics.from_K(Ks[0], img.shape[1], img.shape[0])
+            except InputError as exc:
+                raise DatasetError(f"{path}: {exc}") from None
+        return self._cams[scene]
+
+    def poses_of(self, obj: str, scene: str) -> np.ndarray:
+        _, rows = self._get(obj, scene)
+        return poses_from_rows(self._scenes[scene] / "scene_gt.json", rows, [f"{obj}#{k}" for k in range(len(rows))])
+
+    def n_frames_of(self, obj: str, scene: str) -> int:
+        return len(self._get(obj, scene)[0])
+
+    def mesh_path(self, obj: str) -> Path:
+        for base in (self.root / "models", self.root.parent / "models"):
+            p = base / f"{obj}.ply"
+            if p.is_file():
+                return p
+        raise DatasetError(f"mesh not found: {self.root / 'models' / (obj + '.ply')}")
+
+    @staticmethod
+    def _image_path(folder: Path, image_id: int) -> Path:
+        for ext in (".png", ".jpg"):
+            p = folder / "rgb" / f"{image_id:06d}{ext}"
+            if p.is_file():
+                return p
+        return folder / "rgb" / f"{image_id:06d}.png"
+
+    def frame_path(self, obj: str, scene: str, i: int) -> Path:
+        ids, _ = self._get(obj, scene)
+        return self._image_path(self._scenes[scene], ids[i])
+
+    def frame(self, obj: str, scene: str, i: int) -> np.ndarray:
+        return read_frame(self.frame_path(obj, scene, i), self.camera_of(obj, scene))
+
+    def check_frames(self, obj: str, scene: str, frames=None) -> None:
+        for i in (range(self.n_frames_of(obj, scene)) if frames is None else frames):
+            if not self.frame_path(obj, scene, i).is_file():
+                raise DatasetError(f"missing frame {self.frame_path(obj, scene, i)}")
+
+
+def write_bop_scene(root, split: str, scene_id: int, obj_id: int, camera: Intrinsics, poses: np.ndarray,
+                    frame_files, mesh_file=None, mesh_unit_in_metres: float = 0.001) -> Path:
+    """Write one BOP scene holding one object: scene_camera.json, scene_gt.json (exact numbers, t
+    in mm), rgb/NNNNNN.png (copied), and models/obj_NNNNNN.ply (from mesh_file, in millimetres)."""
+    from .io import atomic_write_text
+
+    folder = Path(root) / split / f"{scene_id:06d}"
+    (folder / "rgb").mkdir(parents=True, exist_ok=True)
+    K = camera.K.reshape(-1).tolist()
+    cams, gts = {}, {}
+    for i, (f, T) in enumerate(zip(frame_files, poses)):
+        shutil.copyfile(f, folder / "rgb" / f"{i:06d}.png")
+        cams[str(i)] = {"cam_K": K, "depth_scale": 1.0}
+        gts[str(i)] = [{"cam_R_m2c": T[:3, :3].reshape(-1).tolist(), "cam_t_m2c": (T[:3, 3] / 0.001).tolist(),
+                        "obj_id": int(obj_id)}]
+    atomic_write_text(folder / "scene_camera.json", json.dumps(cams, indent=2))
+    atomic_write_text(folder / "scene_gt.json", json.dumps(gts, indent=2))
+    if mesh_file is not None:
+        import trimesh
+
+        models = Path(root) / "models"
+        models.mkdir(exist_ok=True)
+        m = trimesh.load(str(mesh_file), force="mesh", process=False)
+        m.apply_scale(mesh_unit_in_metres / 0.001)
+        m.export(str(models / f"obj_{obj_id:06d}.ply"))
+    return folder

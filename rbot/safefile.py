@@ -1,0 +1,93 @@
+"""Safe outputs: validate output paths before any work, write through a temporary file, rename.
+
+A command never destroys a user's file: an output that is also an input is refused, and an
+existing output is replaced only by a complete new file (never truncated by a failed run).
+"""
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+from .errors import InputError
+
+
+def natural_key(path) -> list:
+    """Sort key that orders names by the numbers in them: 2.png before 10.png."""
+    name = Path(path).name
+    return [(0, int(tok), "") if tok.isdigit() else (1, 0, tok.lower()) for tok in re.split(r"(\d+)", name) if tok]
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _check_parent(path: Path, what: str) -> None:
+    parent = path.parent
+    while not parent.exists():
+        if parent == parent.parent:
+            break
+        parent = parent.parent
+    if parent.exists() and not parent.is_dir():
+        raise InputError(f"{what} {path} cannot be created: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{what} {path} cannot be written: no write permission in {parent}")
+
+
+def check_output_file(path, inputs=(), what: str = "output file") -> Path:
+    """Refuse an output file path that is a folder, lies under a file, is unwritable, or is one of
+    the inputs (the same file under any name)."""
+    path = Path(path)
+    if path.exists() and path.is_dir():
+        raise InputError(f"{what} {path} is an existing folder; give a file name")
+    for inp in inputs:
+        if inp is not None and _same_file(path, Path(inp)):
+            raise InputError(f"{what} {path} is also an input ({inp}); writing it would destroy the input: "
+                             "choose another name")
+    _check_parent(path, what)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise InputError(f"{what} {path} exists and is read-only")
+    return path
+
+
+def check_output_dir(path, inputs=(), what: str = "output folder") -> Path:
+    """Refuse an output folder path that is an existing file, lies under a file, is unwritable, or
+    contains / is one of the inputs."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{what} {path} is an existing file, not a folder; give a folder name")
+    _check_parent(path / "x", what)
+    for inp in inputs:
+        if inp is not None and path.exists() and _same_file(path, Path(inp)):
+            raise InputError(f"{what} {path} is also an input ({inp}): choose another folder")
+    return path
+
+
+@contextmanager
+def atomic_path(path, suffix: str | None = None):
+    """Yields a temporary path beside `path` (same suffix, so that writers that pick a format by
+    suffix still work); on success it is renamed onto `path`, on any error it is removed and
+    `path` is left as it was."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix if suffix is not None else path.suffix,
+                               dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
