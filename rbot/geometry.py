@@ -114,10 +114,10 @@ def _rotation_cause(R: np.ndarray, err: float) -> str:
         return ("its entries reach %.3g: is it a matrix of angles (degrees?) or a pose with the translation "
                 "in the rotation block? pass a rotation matrix" % np.abs(R).max())
     s = np.linalg.svd(R, compute_uv=False)
-    if s.max() - s.min() < 1e-3 and abs(s.mean() - 1.0) > 1e-3:
-        return f"it is a rotation scaled by {s.mean():.6g}: remove the scale (a mesh unit baked into the pose?)"
     if s.min() < 1e-6:
         return "it is singular (a row or column is zero or repeated): is the matrix complete?"
+    if s.max() - s.min() < 1e-3 * s.max() and abs(s.mean() - 1.0) > 1e-3:
+        return f"it is a rotation scaled by {s.mean():.6g}: remove the scale (a mesh unit baked into the pose?)"
     return ("it has scale or shear (singular values %s); rotations written as text need at least 5 "
             "significant digits" % np.array2string(s, precision=4))
 

@@ -64,6 +64,12 @@ class TemplateConfig:
     seed: int = 0
 
     def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise InputError(f"TemplateConfig.{f.name} must be a number, got {v!r} ({type(v).__name__})")
+            if not np.isfinite(v):
+                raise InputError(f"TemplateConfig.{f.name} must be finite, got {v!r}")
         if int(self.n_divides) != self.n_divides or not 0 <= self.n_divides <= 6:
             raise InputError(f"n_divides must be an integer in 0..6, got {self.n_divides}")
         if int(self.n_points) != self.n_points or not 1 <= self.n_points <= 10000:
