@@ -270,14 +270,17 @@ def write_report(results: list[RunResult], out_dir, label: str = "tracker") -> P
           "## Time per frame, median / p95 (ms)"]
     md += ["| object | variant | median | p95 |", "|---|---|---|---|"]
     md += [f"| {r.object} | {r.variant} | {r.ms_median:.2f} | {r.ms_p95:.2f} |" for r in results]
-    (out / "report.md").write_text("\n".join(md) + "\n")
-    (out / "results.json").write_text(json.dumps([r.summary() for r in results], indent=1))
-    with open(out / "results.csv", "w", newline="") as fh:
+    from .io import atomic_write_text
+    from .safefile import atomic_path
+
+    atomic_write_text(out / "report.md", "\n".join(md) + "\n")
+    atomic_write_text(out / "results.json", json.dumps([r.summary() for r in results], indent=1))
+    with atomic_path(out / "results.csv") as tmp, open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(results[0].summary()))
         w.writeheader()
         for r in results:
             w.writerow(r.summary())
-    with open(out / "per_frame.csv", "w", newline="") as fh:
+    with atomic_path(out / "per_frame.csv") as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["object", "variant", "frame", "translation_error_m", "rotation_error_deg", "success", "ms",
                     "confidence", "lost"])
@@ -289,6 +292,13 @@ def write_report(results: list[RunResult], out_dir, label: str = "tracker") -> P
                             f"{pf['confidence'][k]:.4f}", int(pf["lost"][k])])
     plot_results(results, out)
     return out
+
+
+def _save(fig, path: Path, dpi: int) -> None:
+    from .safefile import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=path.suffix[1:])
 
 
 def plot_results(results: list[RunResult], out: Path) -> None:
@@ -314,7 +324,7 @@ def plot_results(results: list[RunResult], out: Path) -> None:
     if len(results) <= 12:
         axes[0].legend(fontsize=6, ncol=3)
     fig.tight_layout()
-    fig.savefig(out / "error_over_time.png", dpi=80)
+    _save(fig, out / "error_over_time.png", dpi=80)
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(10, 2 + 0.25 * len(results)))
     for k, r in enumerate(results):
@@ -326,7 +336,7 @@ def plot_results(results: list[RunResult], out: Path) -> None:
     ax.set_ylim(-0.6, len(results) - 0.4)
     ax.set_xlabel("frame (green: success, red: failure and reset)")
     fig.tight_layout()
-    fig.savefig(out / "success_per_frame.png", dpi=110)
+    _save(fig, out / "success_per_frame.png", dpi=110)
     plt.close(fig)
     variants = _variant_order(results)
     fig, ax = plt.subplots(figsize=(7, 3.5))
@@ -339,5 +349,5 @@ def plot_results(results: list[RunResult], out: Path) -> None:
     ax.set_ylabel("success 5 cm / 5 deg (%)")
     ax.set_ylim(0, 105)
     fig.tight_layout()
-    fig.savefig(out / "success_per_variant.png", dpi=110)
+    _save(fig, out / "success_per_variant.png", dpi=110)
     plt.close(fig)

@@ -78,29 +78,36 @@ def _read_opencv_storage(path: Path, text: str) -> dict:
 
     try:
         fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
-    except cv2.error as exc:
-        raise InputError(f"{path}: not a readable OpenCV FileStorage file ({str(exc).strip().splitlines()[-1]})") from None
+    except Exception as exc:  # cv2.error, or a SystemError from its bindings on garbage
+        last = (str(exc).strip().splitlines() or [type(exc).__name__])[-1]
+        raise InputError(f"{path}: not a readable OpenCV FileStorage file ({last})") from None
     try:
-        if not fs.isOpened():
-            raise InputError(f"{path}: not a readable OpenCV FileStorage file")
-        out = {}
-        for key in _K_KEYS + _DIST_KEYS + tuple(k for pair in _SIZE_KEYS for k in pair) + ("fx", "fy", "cx", "cy"):
-            node = fs.getNode(key)
-            if node.empty():
-                continue
-            if node.isMap() and not node.getNode("data").empty() or node.type() == cv2.FILE_NODE_MAP:
-                m = node.mat()
-                out[key] = None if m is None else m.reshape(-1).tolist()
-            elif node.isSeq():
-                out[key] = [node.at(i).real() for i in range(node.size())]
-            elif node.isReal() or node.isInt():
-                out[key] = node.real()
-            else:
-                m = node.mat()
-                out[key] = None if m is None else m.reshape(-1).tolist()
-        return out
+        return _storage_nodes(cv2, fs)
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError(f"{path}: not a readable OpenCV FileStorage file ({type(exc).__name__})") from None
     finally:
         fs.release()
+
+
+def _storage_nodes(cv2, fs) -> dict:
+    """Camera nodes of an open FileStorage: matrices as flat lists, numbers as floats."""
+    if not fs.isOpened():
+        raise InputError("not a readable OpenCV FileStorage file")
+    out = {}
+    for key in _K_KEYS + _DIST_KEYS + tuple(k for pair in _SIZE_KEYS for k in pair) + ("fx", "fy", "cx", "cy"):
+        node = fs.getNode(key)
+        if node.empty():
+            continue
+        if node.isSeq():
+            out[key] = [node.at(i).real() for i in range(node.size())]
+        elif node.isReal() or node.isInt():
+            out[key] = node.real()
+        else:  # an !!opencv-matrix map, or something else
+            m = node.mat()
+            out[key] = None if m is None else m.reshape(-1).tolist()
+    return out
 
 
 def _number(path, key, v):
@@ -209,8 +216,11 @@ def read_pose_file(path, unit="m") -> np.ndarray:
         T = _pose_numbers(path, d["T_camera_body"])
         unit = d.get("unit", unit)
     else:
-        body = " ".join(line.split("#", 1)[0] for line in text.splitlines())
-        words = body.replace(",", " ").replace(";", " ").split()
+        lines = [line.split("#", 1)[0].replace(",", " ").replace(";", " ") for line in text.splitlines()]
+        lines = [line for line in lines if line.strip()]
+        while lines and not all(_is_float(w) for w in lines[0].split()) and len(lines) > 1:
+            lines = lines[1:]  # a header line of column names (r11 ... tz), as RBOT writes
+        words = " ".join(lines).split()
         try:
             vals = [float(x) for x in words]
         except ValueError:

@@ -157,3 +157,39 @@ def test_S10_evaluate_mesh_unit_option(tmp_path, capsys):
     ds = tiny_dataset(tmp_path / "d")
     rc, err = run(capsys, "evaluate", ds, "--quiet", "--mesh-unit", "furlong", "--variants", "a_regular")
     assert rc == 1 and "unknown unit" in err
+
+
+def test_S11_output_on_a_read_only_filesystem(capsys):
+    """/proc refuses new files even to root: the command ends with one line, no traceback."""
+    rc, err = run(capsys, "precompute", HOUSE, "--unit", "m", "-o", "/proc/rbot-test.npz", "--n-divides", "0",
+                  "--n-points", "20", "--quiet")
+    assert rc == 1 and "Traceback" not in err and "rbot precompute: error" in err
+
+
+def test_S12_unusable_home_for_the_cache(tmp_path, monkeypatch, capsys):
+    from rbot import Body
+    from rbot.templates import TemplateConfig, cached_templates
+
+    (tmp_path / "home").write_text("a file, not a folder")
+    monkeypatch.delenv("RBOT_CACHE", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    t = cached_templates(Body.from_file(HOUSE, 1.0), TemplateConfig(n_divides=0, n_points=20))
+    assert t.n_views == 12 and "RBOT_CACHE" in capsys.readouterr().err
+
+
+def test_S13_render_sequence_keeps_meshes_with_the_same_name_apart(tmp_path, capsys):
+    from conftest import osmesa_available
+
+    if not osmesa_available():
+        pytest.skip("OSMesa is not installed")
+    import shutil
+
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+    shutil.copyfile(MESHES / "house.obj", tmp_path / "a" / "part.obj")
+    shutil.copyfile(MESHES / "lbracket.obj", tmp_path / "b" / "part.obj")
+    rc = main(["render-sequence", str(tmp_path / "seq"), "--mesh", str(tmp_path / "a" / "part.obj"), "--mesh",
+               str(tmp_path / "b" / "part.obj"), "--frames", "2", "--variants", "a_regular", "--quiet",
+               "--procedural-background"])
+    assert rc == 0
+    assert (tmp_path / "seq" / "part" / "part.obj").is_file() and (tmp_path / "seq" / "part_2" / "part_2.obj").is_file()

@@ -482,19 +482,18 @@ def test_R35_reset_validates_before_it_forgets(templates_cache):
         tr.reset(None, pose())
 
 
-def test_R36_returned_pose_does_not_alias_the_tracker(templates_cache):
-    from rbot.motion import ConstantVelocity  # noqa: F401
+def test_R36_returned_pose_does_not_alias_the_tracker(scene):
+    from rbot import RBOT_INTRINSICS
 
-    _, t = house(templates_cache)
-    tr = Tracker(t, CAM, TrackerConfig(n_lines=60, motion_prediction=True))
-    frame = np.full((128, 160, 3), 90, np.uint8)
-    frame[40:90, 50:110] = 200
-    tr.reset(frame, pose())
-    r = tr.track(frame, pose())
-    kept = None if tr._last_good is None else tr._last_good.copy()
-    r.T_camera_body[:] = 0.0
-    if kept is not None:
-        assert np.array_equal(tr._last_good, kept)
+    body, t, T, frame = scene
+    tr = Tracker(t, RBOT_INTRINSICS, TrackerConfig(motion_prediction=True))
+    tr.reset(frame, T)
+    r = tr.track(frame, T)
+    assert not r.lost
+    kept = tr._last_good.copy()
+    r.T_camera_body[:] = 0.0  # the caller scribbles on the result
+    assert np.array_equal(tr._last_good, kept)
+    assert np.all(np.isfinite(tr.track(frame, T).T_camera_body))
 
 
 # ---------------------------------------------------------------------------------------- 8. messages
