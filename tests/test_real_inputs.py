@@ -35,6 +35,15 @@ def pose_rows_6_decimals(n, seed=0, header=True, sep="\t", end="\n"):
     return end.join(lines) + end
 
 
+def rounding_victim(fmt="%.6f"):
+    """A rotation whose text form (fmt) is more than 1e-6 from orthonormal: the kind the old check refused."""
+    for R in random_rotations(400, seed=21):
+        Rr = np.array([[float(fmt % v) for v in row] for row in R])
+        if np.abs(Rr.T @ Rr - np.eye(3)).max() > 1.2e-6:
+            return R
+    raise AssertionError("no rotation with a large rounding error found")
+
+
 def house(templates_cache):
     return templates_cache("house", n_divides=1, n_points=60)
 
@@ -111,7 +120,7 @@ def test_R7_five_significant_digits_are_within_the_tolerance():
 
 @pytest.mark.parametrize("fmt", ["%.6f", "%g"])
 def test_R8_track_init_pose_text_with_limited_precision(tmp_path, fmt):
-    R = random_rotations(1, seed=3)[0]
+    R = rounding_victim(fmt)
     vals = list(R.reshape(-1)) + [10.0, -20.0, 600.0]
     (tmp_path / "p.txt").write_text(" ".join(fmt % v for v in vals) + "\n")
     T = read_pose_file(tmp_path / "p.txt", "mm")
@@ -126,7 +135,7 @@ def test_R9_tracker_accepts_six_decimal_poses(templates_cache):
     _, t = house(templates_cache)
     tr = Tracker(t, CAM, TrackerConfig(n_lines=60))
     T = pose()
-    T[:3, :3] = np.round(random_rotations(1, seed=11)[0], 6)
+    T[:3, :3] = np.array([[float("%.6f" % v) for v in row] for row in rounding_victim()])
     frame = np.zeros((128, 160, 3), np.uint8)
     tr.reset(frame, T)
     r = tr.track(frame, T)
