@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .camera import Intrinsics
-from .dataset import _split_numbers, _text, exact, format_pose_rows, poses_from_rows, read_frame, read_pose_rows
+from .dataset import Dataset, _split_numbers, _text, exact, format_pose_rows, poses_from_rows, read_frame, read_pose_rows
 from .errors import DatasetError, InputError
 
 _FRAME = re.compile(r"^(\d+)\.(png|jpg|jpeg)$", re.IGNORECASE)
@@ -47,17 +47,13 @@ def write_K(path, cam: Intrinsics) -> None:
     atomic_write_text(path, "\n".join(" ".join(exact(x) for x in row) for row in K) + "\n")
 
 
-class BcotDataset:
-    """A dataset root in the BCOT layout (same interface as rbot.dataset.RbotDataset)."""
+class BcotDataset(Dataset):
+    """A dataset root in the BCOT layout."""
 
     format = "bcot"
-    mesh_unit = 0.001
-    poses_second = None
 
     def __init__(self, root):
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise DatasetError(f"dataset root not found: {self.root}")
+        super().__init__(root)
         self.scenes = sorted(d.name for d in self.root.iterdir() if (d / "K.txt").is_file())
         if not self.scenes:
             raise DatasetError(f"{self.root} is not in the BCOT layout: no <scene>/K.txt")
@@ -117,9 +113,6 @@ class BcotDataset:
             self._poses[key] = poses_from_rows(path, rows, linenos)
         return self._poses[key]
 
-    def n_frames_of(self, obj: str, scene: str) -> int:
-        return len(self.poses_of(obj, scene))
-
     def mesh_path(self, obj: str) -> Path:
         p = self.root / "models" / f"{obj}.obj"
         if not p.is_file():
@@ -132,12 +125,6 @@ class BcotDataset:
 
     def frame(self, obj: str, scene: str, i: int) -> np.ndarray:
         return read_frame(self.frame_path(obj, scene, i), self.camera_of(obj, scene))
-
-    def check_frames(self, obj: str, scene: str, frames=None) -> None:
-        files = self._frame_files(obj, scene)
-        for i in (range(self.n_frames_of(obj, scene)) if frames is None else frames):
-            if i not in files:
-                raise DatasetError(f"missing frame {self.frame_path(obj, scene, i)}")
 
 
 def write_bcot_sequence(root, scene: str, obj: str, camera: Intrinsics, poses: np.ndarray, frame_files,

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .camera import Intrinsics
-from .dataset import _text, poses_from_rows, read_frame
+from .dataset import Dataset, _text, poses_from_rows, read_frame
 from .errors import DatasetError, InputError
 
 
@@ -40,17 +40,13 @@ def _numbers(path, key, v, n):
     return a
 
 
-class BopDataset:
-    """A dataset root in the BOP layout (same interface as rbot.dataset.RbotDataset)."""
+class BopDataset(Dataset):
+    """A dataset root in the BOP layout."""
 
     format = "bop"
-    mesh_unit = 0.001
-    poses_second = None
 
     def __init__(self, root):
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise DatasetError(f"dataset root not found: {self.root}")
+        super().__init__(root)
         scenes = [d for d in sorted(self.root.iterdir()) if (d / "scene_gt.json").is_file()]
         for split in sorted(self.root.iterdir()):
             if split.is_dir() and split.name != "models":
@@ -163,11 +159,6 @@ class BopDataset:
 
     def frame(self, obj: str, scene: str, i: int) -> np.ndarray:
         return read_frame(self.frame_path(obj, scene, i), self.camera_of(obj, scene))
-
-    def check_frames(self, obj: str, scene: str, frames=None) -> None:
-        for i in (range(self.n_frames_of(obj, scene)) if frames is None else frames):
-            if not self.frame_path(obj, scene, i).is_file():
-                raise DatasetError(f"missing frame {self.frame_path(obj, scene, i)}")
 
 
 def write_bop_scene(root, split: str, scene_id: int, obj_id: int, camera: Intrinsics, poses: np.ndarray,

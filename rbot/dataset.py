@@ -201,21 +201,38 @@ def write_frame(path, rgb: np.ndarray) -> None:
             raise DatasetError(f"cannot write {path}")
 
 
-class RbotDataset:
-    """A dataset root in the RBOT layout (the real RBOT dataset or one rbot rendered).
+class Dataset:
+    """What the evaluation sees of every dataset layout: objects, variants_of(obj), camera_of(obj,
+    variant), poses_of(obj, variant) ((N, 4, 4) metres), n_frames_of, frame(obj, variant, i) and
+    frame_path, check_frames, mesh_path(obj), mesh_unit (metres per mesh unit); poses_second is the
+    occluder's trajectory where the layout has one (RBOT), else None."""
 
-    The evaluation sees every dataset format through the same calls: objects, variants_of(obj),
-    camera_of(obj, variant), poses_of(obj, variant) (N, 4, 4) metres, frame(obj, variant, i),
-    check_frames, mesh_path(obj), mesh_unit; RBOT adds the occluder (poses_second).
-    """
-
-    format = "rbot"
+    format = ""
     mesh_unit = 0.001
+    poses_second = None
 
     def __init__(self, root):
         self.root = Path(root)
         if not self.root.is_dir():
             raise DatasetError(f"dataset root not found: {self.root}")
+
+    def n_frames_of(self, obj: str, variant: str) -> int:
+        return len(self.poses_of(obj, variant))
+
+    def check_frames(self, obj: str, variant: str, frames=None) -> None:
+        """Raise DatasetError naming the first missing frame."""
+        for i in (range(self.n_frames_of(obj, variant)) if frames is None else frames):
+            if not self.frame_path(obj, variant, i).is_file():
+                raise DatasetError(f"missing frame {self.frame_path(obj, variant, i)}")
+
+
+class RbotDataset(Dataset):
+    """A dataset root in the RBOT layout (the real RBOT dataset or one rbot rendered)."""
+
+    format = "rbot"
+
+    def __init__(self, root):
+        super().__init__(root)
         first = self.root / "poses_first.txt"
         if not first.is_file():
             raise DatasetError(f"{self.root} is not in the RBOT layout: {first.name} is missing")
@@ -259,9 +276,6 @@ class RbotDataset:
     def poses_of(self, obj: str, variant: str) -> np.ndarray:
         return self.poses_first
 
-    def n_frames_of(self, obj: str, variant: str) -> int:
-        return self.n_frames
-
     def mesh_path(self, obj: str) -> Path:
         p = self.root / obj / f"{obj}.obj"
         if not p.is_file():
@@ -281,12 +295,6 @@ class RbotDataset:
         if variant not in VARIANTS:
             raise DatasetError(f"unknown variant {variant!r}; use one of {VARIANTS}")
         return read_frame(self.frame_path(obj, variant, i), self.camera)
-
-    def check_frames(self, obj: str, variant: str, frames=None) -> None:
-        """Raise DatasetError naming the first missing frame."""
-        for i in (range(self.n_frames_of(obj, variant)) if frames is None else frames):
-            if not self.frame_path(obj, variant, i).is_file():
-                raise DatasetError(f"missing frame {self.frame_path(obj, variant, i)}")
 
 
 FORMATS = ("rbot", "bcot", "bop")

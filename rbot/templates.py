@@ -18,7 +18,6 @@ import json
 import os
 import tempfile
 import time
-import zipfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
