@@ -9,7 +9,8 @@ from .body import Body
 from .camera import RBOT_INTRINSICS, Intrinsics
 from .errors import DatasetError, InputError, MeshError, RbotError, RenderError, TemplateFileError
 from .geometry import check_pose, exp_se3, invert, log_se3
-from .templates import TemplateConfig, Templates, generate_templates, load_or_generate
+from .template_generation import generate_templates
+from .templates import TemplateConfig, Templates, load_or_generate
 
 __all__ = [
     "__version__", "Body", "Intrinsics", "RBOT_INTRINSICS", "RbotError", "InputError", "MeshError",
@@ -17,6 +18,8 @@ __all__ = [
     "TemplateConfig", "Templates", "generate_templates", "load_or_generate",
 ]
 
-from .tracker import MultiTracker, TrackResult, Tracker, TrackerConfig, track  # noqa: E402
+from .config import TrackerConfig  # noqa: E402
+from .multi import MultiTracker  # noqa: E402
+from .tracker import TrackResult, Tracker, track  # noqa: E402
 
 __all__ += ["MultiTracker", "Tracker", "TrackerConfig", "TrackResult", "track"]

@@ -1,7 +1,11 @@
-"""numba versions of the tracker's per-frame hot loops (optional; rbot.tracker falls back to the
-numpy path when numba is missing). They compute exactly what the numpy functions in
-rbot.correspondence, rbot.optimizer and rbot.tracker compute, line by line, without temporaries;
-tests compare both paths. Compiled on first use and cached on disk (numba cache=True).
+"""numba kernels of the compiled backend (rbot.backends.compiled): the per-frame hot loops. They
+compute exactly what the numpy reference backend (rbot.backends.numpy_ref, with rbot.correspondence
+and rbot.optimizer) computes, line by line, without temporaries; tests compare both to 1e-9.
+Compiled on first use and cached on disk (numba cache=True).
+
+Why one module of ~460 lines: the fused per-frame kernel (track_iterations) calls the line and
+Newton kernels, which inline small helpers; numba compiles and caches calls within a module
+together, and splitting them would only add cross-module dispatch to the hot path.
 """
 from __future__ import annotations
 

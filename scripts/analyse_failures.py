@@ -12,8 +12,8 @@ import argparse
 import numpy as np
 
 from rbot.cli import make_tracker_factory
-from rbot.dataset import RbotDataset
-from rbot.evaluation import RecordingTracker, run_sequence
+from rbot.bench.dataset import RbotDataset
+from rbot.bench.protocol import RecordingTracker, run_sequence
 from rbot.geometry import log_so3
 
 

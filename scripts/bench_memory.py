@@ -14,7 +14,7 @@ mode, root, obj = sys.argv[1], sys.argv[2], sys.argv[3]
 import rbot
 if mode == "track":
     from rbot.cli import make_tracker_factory
-    from rbot.dataset import RbotDataset
+    from rbot.bench.dataset import RbotDataset
     ds = RbotDataset(root)
     tr = make_tracker_factory("srt3d")(ds, obj, "a_regular")
     T = ds.poses_first[0]

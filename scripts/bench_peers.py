@@ -5,7 +5,7 @@ sequences as rbot. Run in the peers' environment (bash scripts/setup_peers.sh):
         [--out docs/results/peers.json]
 
 Each tracker gets the previous pose, refines it on the frame (one call: more iterations drift further, measured), and is reset to
-the ground truth on failure, exactly as rbot is (rbot.evaluation.run_sequence).
+the ground truth on failure, exactly as rbot is (rbot.bench.protocol.run_sequence).
 """
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ import cv2
 import numpy as np
 import trimesh
 
-from rbot.dataset import VARIANTS, RbotDataset
-from rbot.evaluation import run_sequence
+from rbot.bench.dataset import VARIANTS, RbotDataset
+from rbot.bench.protocol import run_sequence
 
 
 class RapidPeer:

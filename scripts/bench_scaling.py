@@ -18,9 +18,9 @@ import numpy as np
 import trimesh
 
 from rbot import Body, Intrinsics, MultiTracker, RBOT_INTRINSICS, TemplateConfig, Tracker, generate_templates
-from rbot.metrics import rbot_success
-from rbot.render import Renderer
-from rbot.sequence import MovingBackground, random_trajectory
+from rbot.bench.metrics import rbot_success
+from rbot.bench.render import Renderer
+from rbot.bench.sequence import MovingBackground, random_trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
 WARM = 10

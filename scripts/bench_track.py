@@ -17,9 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
+from rbot.backends import make_backend
 from rbot.cli import make_tracker_factory
-from rbot.dataset import RbotDataset
-from rbot.evaluation import RecordingTracker, run_sequence
+from rbot.bench.dataset import RbotDataset
+from rbot.bench.protocol import RecordingTracker, run_sequence
 
 WARMUP = 20
 
@@ -46,7 +47,7 @@ def main():
             for obj in objects:
                 for v in args.variants:
                     tr = factory(ds, obj, v)
-                    tr.backend = backend
+                    tr.backend = make_backend(backend)
                     if backend == "numba" and t_compile is None:
                         t0 = time.perf_counter()
                         tr.reset(ds.frame(obj, v, 0), ds.poses_first[0])
@@ -56,7 +57,7 @@ def main():
                     succ.append(r.success_5)
                     totals += r.per_frame["ms"][WARMUP:]
                     tr2 = factory(ds, obj, v)
-                    tr2.backend = backend
+                    tr2.backend = make_backend(backend)
                     tr2.profile = True  # a second pass with per-stage timers (per-iteration path)
                     p = RecordingTracker(tr2)
                     run_sequence(p, ds, obj, v, max_frames=args.frames)

@@ -7,8 +7,8 @@ import sys
 
 import numpy as np
 
-from rbot.dataset import read_poses
-from rbot.metrics import pose_errors
+from rbot.bench.dataset import read_poses
+from rbot.bench.metrics import pose_errors
 from rbot.motion import ConstantVelocity
 
 P = read_poses(sys.argv[1])

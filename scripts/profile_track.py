@@ -15,8 +15,8 @@ import numpy as np
 
 from rbot import RBOT_INTRINSICS, Body, TemplateConfig, Tracker, generate_templates
 from rbot.geometry import exp_so3
-from rbot.render import Renderer
-from rbot.sequence import MovingBackground
+from rbot.bench.render import Renderer
+from rbot.bench.sequence import MovingBackground
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -4,7 +4,8 @@ import json
 import sys
 from pathlib import Path
 
-from rbot.evaluation import RunResult, markdown_table
+from rbot.bench.protocol import RunResult
+from rbot.bench.report import markdown_table
 
 for d in sys.argv[1:]:
     rows = json.loads((Path(d) / "results.json").read_text())

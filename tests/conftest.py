@@ -39,7 +39,7 @@ def _cache_dir(tmp_path_factory):
 def templates_cache():
     """Session cache of (body, templates) at n_divides=3 (642 views), keyed by mesh name."""
     from rbot import Body
-    from rbot.templates import TemplateConfig, generate_templates
+    from rbot import TemplateConfig, generate_templates
 
     store = {}
 
@@ -57,8 +57,8 @@ def render_over_photo(bodies, poses, seed=0, colors=None):
     """(H, W, 3) frame of `bodies` at `poses` with RBOT's camera over the first frame of a moving
     photograph background (MovingBackground seed `seed`)."""
     from rbot import RBOT_INTRINSICS
-    from rbot.render import Renderer
-    from rbot.sequence import MovingBackground
+    from rbot.bench.render import Renderer
+    from rbot.bench.sequence import MovingBackground
 
     background = MovingBackground(RBOT_INTRINSICS, 2, seed=seed).frame(0)
     return Renderer(RBOT_INTRINSICS, bodies, colors=colors).render(poses, background=background, masks=False).rgb

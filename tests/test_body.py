@@ -73,7 +73,7 @@ def test_wrong_unit_is_named():
 
 
 def test_messy_meshes_still_work():
-    from rbot.templates import TemplateConfig, generate_templates
+    from rbot import TemplateConfig, generate_templates
 
     box = trimesh.creation.box([0.1, 0.06, 0.04])
     open_box = trimesh.Trimesh(box.vertices, box.faces[:-2], process=False)          # not watertight

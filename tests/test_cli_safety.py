@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rbot.cli import main
-from rbot.dataset import write_camera, write_frame, write_poses
+from rbot.bench.dataset import write_camera, write_frame, write_poses
 from rbot import Intrinsics
 from conftest import MESHES
 

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from rbot import Intrinsics
-from rbot.dataset import (RbotDataset, read_camera, read_frame, read_poses, write_camera, write_frame,
+from rbot.bench.dataset import (RbotDataset, read_camera, read_frame, read_poses, write_camera, write_frame,
                           write_poses)
 from rbot.errors import DatasetError
-from rbot.sequence import random_trajectory
+from rbot.bench.sequence import random_trajectory
 
 
 def test_pose_round_trip_in_millimetres(tmp_path):

@@ -2,8 +2,9 @@ import json
 
 import numpy as np
 
-from rbot.dataset import RbotDataset, write_poses
-from rbot.evaluation import StaticTracker, evaluate, markdown_table, run_sequence
+from rbot.bench.dataset import RbotDataset, write_poses
+from rbot.bench.protocol import StaticTracker, evaluate, run_sequence
+from rbot.bench.report import markdown_table
 from test_dataset import _tiny_dataset
 
 

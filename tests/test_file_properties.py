@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rbot import Intrinsics, RbotError, TemplateConfig, Templates
-from rbot.dataset import read_camera, read_poses
+from rbot.bench.dataset import read_camera, read_poses
 from rbot.geometry import check_pose, exp_so3
 from rbot.io import read_camera_file, read_pose_file
 from conftest import MESHES
@@ -100,7 +100,7 @@ def test_dataset_pose_and_camera_files(data):
 @pytest.fixture(scope="module")
 def template_bytes(tmp_path_factory):
     from rbot import Body
-    from rbot.templates import generate_templates
+    from rbot.template_generation import generate_templates
 
     body = Body.from_file(MESHES / "house.obj", 1.0)
     t = generate_templates(body, TemplateConfig(n_divides=0, n_points=20))

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from rbot.geometry import exp_so3
-from rbot.metrics import (add_error, adds_error, opt_auc, pose_errors, rbot_success, rotation_error_deg,
+from rbot.bench.metrics import (add_error, adds_error, opt_auc, pose_errors, rbot_success, rotation_error_deg,
                           translation_error_m)
 
 

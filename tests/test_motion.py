@@ -3,7 +3,7 @@ import pytest
 
 from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
 from rbot.geometry import exp_se3
-from rbot.metrics import pose_errors
+from rbot.bench.metrics import pose_errors
 from rbot.motion import ConstantVelocity
 from conftest import render_over_photo, requires_render
 from test_tracker import _pose
@@ -55,7 +55,7 @@ def test_options_off_reproduce_the_plain_method(scene):
 
 @requires_render
 def test_background_only_frame_is_flagged_lost(scene):
-    from rbot.sequence import MovingBackground
+    from rbot.bench.sequence import MovingBackground
 
     _, t, T, img = scene
     tr = Tracker(t, CAM)

@@ -10,7 +10,7 @@ import trimesh
 
 from rbot import (Body, InputError, Intrinsics, MeshError, TemplateConfig, TemplateFileError, Templates, Tracker,
                   TrackerConfig, load_or_generate)
-from rbot.dataset import RbotDataset, read_camera, read_poses, write_camera, write_frame, write_poses
+from rbot.bench.dataset import RbotDataset, read_camera, read_poses, write_camera, write_frame, write_poses
 from rbot.errors import DatasetError
 from rbot.geometry import ROTATION_TOLERANCE, check_pose, exp_so3
 from rbot.io import FrameSource, read_camera_file, read_pose_file
@@ -256,7 +256,7 @@ def test_R17_a_failed_rerun_keeps_the_previous_outputs(tmp_path, capsys):
 # ---------------------------------------------------------------------------------------- 4-5. template files
 @pytest.fixture(scope="module")
 def small_templates(tmp_path_factory):
-    from rbot.templates import generate_templates
+    from rbot.template_generation import generate_templates
 
     body = Body.from_file(MESHES / "house.obj", 1.0)
     t = generate_templates(body, TemplateConfig(n_divides=1, n_points=30))
@@ -520,7 +520,7 @@ def test_R38_flat_mesh_is_named():
 
 
 def test_R39_inconsistent_winding_is_repaired():
-    from rbot.templates import generate_templates
+    from rbot.template_generation import generate_templates
 
     m = trimesh.creation.box([0.1, 0.08, 0.06])
     f = m.faces.copy()
@@ -564,7 +564,7 @@ def test_R42_distorted_frames_are_undistorted_before_tracking(scene, tmp_path):
     mx = pts[:, 0, 0].reshape(h, w).astype(np.float32)
     my = pts[:, 0, 1].reshape(h, w).astype(np.float32)
     raw = cv2.remap(frame, mx, my, cv2.INTER_LINEAR)
-    from rbot.metrics import pose_errors
+    from rbot.bench.metrics import pose_errors
 
     T0 = T.copy()
     T0[:3, 3] += [0.01, -0.01, 0.01]
@@ -630,8 +630,8 @@ def test_R44_camera_json_with_distortion_and_K(tmp_path):
 
 # ---------------------------------------------------------------------------------------- dataset formats
 def test_R45_bcot_files_as_published(tmp_path):
-    from rbot.bcot import BcotDataset
-    from rbot.dataset import detect_format
+    from rbot.bench.bcot import BcotDataset
+    from rbot.bench.dataset import detect_format
 
     root = tmp_path / "BCOT"
     seq = root / "scene_a" / "cat"
@@ -662,8 +662,8 @@ def test_R45_bcot_files_as_published(tmp_path):
 
 
 def test_R46_bop_files_as_published(tmp_path):
-    from rbot.bop import BopDataset
-    from rbot.dataset import detect_format
+    from rbot.bench.bop import BopDataset
+    from rbot.bench.dataset import detect_format
 
     root = tmp_path / "ycbv"
     scene = root / "test" / "000048"
@@ -699,7 +699,7 @@ def rendered_rbot(tmp_path_factory):
     if not osmesa_available():
         pytest.skip("OSMesa is not installed")
     from rbot.cli import _centred_body
-    from rbot.sequence import SequenceSpec, write_sequence
+    from rbot.bench.sequence import SequenceSpec, write_sequence
 
     root = tmp_path_factory.mktemp("fmt") / "rbot"
     body = _centred_body(MESHES / "house.obj", "m", True)
@@ -712,10 +712,10 @@ def rendered_rbot(tmp_path_factory):
 def test_R47_rbot_bcot_and_bop_give_the_same_scores(rendered_rbot, tmp_path):
     """The same frames and poses in the three layouts, written by rbot's writers; the scores and per-frame
     errors are identical."""
-    from rbot.bcot import write_bcot_sequence
-    from rbot.bop import write_bop_scene
+    from rbot.bench.bcot import write_bcot_sequence
+    from rbot.bench.bop import write_bop_scene
     from rbot.cli import make_tracker_factory
-    from rbot.evaluation import evaluate
+    from rbot.bench.protocol import evaluate
 
     src = RbotDataset(rendered_rbot)
     frames = [src.frame_path("house", "a_regular", i) for i in range(src.n_frames)]
@@ -745,7 +745,7 @@ def test_R47_rbot_bcot_and_bop_give_the_same_scores(rendered_rbot, tmp_path):
 
 
 def test_R48_evaluate_cli_on_bcot_and_bop(rendered_rbot, tmp_path, capsys):
-    from rbot.bcot import write_bcot_sequence
+    from rbot.bench.bcot import write_bcot_sequence
     from rbot.cli import main
 
     src = RbotDataset(rendered_rbot)

@@ -26,7 +26,7 @@ def _pose(t):
 
 
 def test_sphere_centroid_matches_projection(sphere):
-    from rbot.render import Renderer
+    from rbot.bench.render import Renderer
 
     r = Renderer(CAM, [sphere], colors=[(0.8, 0.2, 0.2)])
     for t in ([0.0, 0.0, 0.5], [0.031, -0.022, 0.6], [-0.05, 0.04, 0.45]):
@@ -40,7 +40,7 @@ def test_sphere_centroid_matches_projection(sphere):
 
 
 def test_depth_matches_ray_cast(sphere):
-    from rbot.render import Renderer
+    from rbot.bench.render import Renderer
 
     T = _pose([0.01, 0.0, 0.5])
     res = Renderer(CAM, [sphere]).render([T])
@@ -57,7 +57,7 @@ def test_depth_matches_ray_cast(sphere):
 
 
 def test_masks_and_background(sphere):
-    from rbot.render import Renderer
+    from rbot.bench.render import Renderer
 
     big = Body.from_trimesh(trimesh.creation.icosphere(3, 0.03), 1.0, name="big")
     r = Renderer(CAM, [sphere, big])
@@ -75,7 +75,7 @@ def test_masks_and_background(sphere):
 def test_memory_stays_flat(sphere):
     import resource
 
-    from rbot.render import Renderer
+    from rbot.bench.render import Renderer
 
     r = Renderer(CAM, [sphere])
     for _ in range(30):
@@ -88,7 +88,7 @@ def test_memory_stays_flat(sphere):
 
 
 def test_import_rbot_does_not_import_opengl():
-    code = ("import sys, rbot, rbot.tracker, rbot.evaluation, rbot.templates; "
+    code = ("import sys, rbot, rbot.tracker, rbot.bench.protocol, rbot.templates; "
             "bad = [m for m in ('OpenGL', 'pyrender', 'pyglet') if m in sys.modules]; print(bad); "
             "sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
@@ -97,7 +97,7 @@ def test_import_rbot_does_not_import_opengl():
 def test_clear_error_without_osmesa(monkeypatch):
     import ctypes.util
 
-    import rbot.render as render
+    import rbot.bench.render as render
 
     monkeypatch.setattr(render, "_pyrender", None)
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
@@ -109,7 +109,7 @@ def test_textured_mesh_and_point_light(tmp_path):
     """An OBJ + MTL + image texture renders with its texture colours; a point light lights it."""
     from PIL import Image
 
-    from rbot.render import Light, Lighting, Renderer
+    from rbot.bench.render import Light, Lighting, Renderer
 
     box = trimesh.creation.box([0.1, 0.1, 0.1])
     uv = np.column_stack([(box.vertices[:, 0] > 0).astype(float), (box.vertices[:, 1] > 0).astype(float)])

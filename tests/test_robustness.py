@@ -6,7 +6,7 @@ import pytest
 import trimesh
 
 from rbot import Body, InputError, Intrinsics, MeshError, TemplateConfig, TemplateFileError, Templates, Tracker
-from rbot.dataset import RbotDataset, read_camera, read_poses, write_poses
+from rbot.bench.dataset import RbotDataset, read_camera, read_poses, write_poses
 from rbot.errors import DatasetError
 from rbot.io import read_camera_file, read_pose_file
 from conftest import MESHES

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from rbot import Body, Intrinsics
-from rbot.dataset import RbotDataset
-from rbot.sequence import (OCCLUDER_DISTANCE_M, MovingBackground, SequenceSpec, motion_statistics,
+from rbot.bench.dataset import RbotDataset
+from rbot.bench.sequence import (OCCLUDER_DISTANCE_M, MovingBackground, SequenceSpec, motion_statistics,
                            occluder_trajectory, random_trajectory, write_sequence)
 from conftest import MESHES, requires_render
 

@@ -6,7 +6,7 @@ import trimesh
 
 from rbot.body import Body
 from rbot.errors import InputError, TemplateFileError
-from rbot.templates import TemplateConfig, Templates, generate_templates, load_or_generate
+from rbot import TemplateConfig, Templates, generate_templates, load_or_generate
 from rbot.viewsphere import view_directions, view_pose
 from conftest import MESHES
 

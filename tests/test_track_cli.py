@@ -7,7 +7,7 @@ from rbot import Intrinsics
 from rbot.cli import main
 from rbot.io import read_camera_file, read_pose_file, write_camera_file, write_pose_file
 from rbot.errors import InputError
-from rbot.metrics import pose_errors
+from rbot.bench.metrics import pose_errors
 from conftest import MESHES, requires_render
 
 CAM = Intrinsics(325.0, 323.6, 161.9, 128.4, 320, 256)
@@ -38,8 +38,8 @@ def test_camera_and_pose_files(tmp_path):
 def test_track_a_rendered_mp4(tmp_path):
     from rbot import Body
     from rbot.overlay import VideoWriter
-    from rbot.render import Renderer
-    from rbot.sequence import MovingBackground, random_trajectory
+    from rbot.bench.render import Renderer
+    from rbot.bench.sequence import MovingBackground, random_trajectory
 
     body = Body.from_file(MESHES / "drill.obj", 1.0)
     poses = random_trajectory(12, seed=4, diameter=body.diameter, intrinsics=CAM)
@@ -73,9 +73,9 @@ def test_track_errors(tmp_path, capsys):
 @requires_render
 def test_track_two_bodies_from_an_image_folder(tmp_path):
     from rbot import Body
-    from rbot.dataset import write_frame
-    from rbot.render import Renderer
-    from rbot.sequence import MovingBackground, random_trajectory
+    from rbot.bench.dataset import write_frame
+    from rbot.bench.render import Renderer
+    from rbot.bench.sequence import MovingBackground, random_trajectory
 
     names = ["house", "lbracket"]
     bodies = [Body.from_file(MESHES / f"{n}.obj", 1.0) for n in names]

@@ -6,7 +6,7 @@ from rbot import RBOT_INTRINSICS, InputError, MultiTracker, Tracker, TrackerConf
 from rbot.correspondence import Lines, distributions, min_variance, moments, step_function
 from rbot.geometry import exp_so3
 from rbot.histograms import ColorHistograms
-from rbot.metrics import pose_errors
+from rbot.bench.metrics import pose_errors
 from rbot.optimizer import apply_update, newton_step, residuals_and_jacobian
 from conftest import render_over_photo, requires_render
 
@@ -144,7 +144,7 @@ def test_numba_and_numpy_paths_agree(scene, rng, preset):
     for backend in BACKENDS:
         tr = Tracker(t, CAM, cfg, backend=backend)
         tr.reset(img, T)
-        lines = tr._lines(img, P0, 5)
+        lines = tr.backend.lines(tr.method, tr.histograms, img, P0, 5)
         res = [tr.track(img, P0) for _ in range(3)]
         out[backend] = (lines, res, tr.histograms.fg.copy())
     (la, ra, ha), (lb, rb, hb) = out["numpy"], out["numba"]
@@ -274,9 +274,9 @@ def test_multi_body_occlusion(templates_cache, rng):
     mt.reset(img, [T1, T2])
     keep = mt._occlusion_for(0)
     mt._poses = [T1, T2]
-    from rbot.tracker import _Projection
+    from rbot.method import Projection
 
-    proj = _Projection(t1, T1, 200, CAM)
+    proj = Projection(t1, T1, 200, CAM)
     kept = keep(proj.center, proj.Xc)
     assert 0 < kept.sum() < len(kept)  # some drill lines are covered by the bracket
     assert keep_all(mt, t2, T2)
@@ -289,7 +289,7 @@ def test_multi_body_occlusion(templates_cache, rng):
 
 
 def keep_all(mt, t2, T2):
-    from rbot.tracker import _Projection
+    from rbot.method import Projection
 
-    proj = _Projection(t2, T2, 200, CAM)
+    proj = Projection(t2, T2, 200, CAM)
     return mt._occlusion_for(1)(proj.center, proj.Xc).all()  # the nearer body is never covered

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Intrinsics
+from ..camera import Intrinsics
 from .dataset import Dataset, _text, poses_from_rows, read_frame
-from .errors import DatasetError, InputError
+from ..errors import DatasetError, InputError
 
 
 def _load_json(path: Path):
@@ -165,7 +165,7 @@ def write_bop_scene(root, split: str, scene_id: int, obj_id: int, camera: Intrin
                     frame_files, mesh_file=None, mesh_unit_in_metres: float = 0.001) -> Path:
     """Write one BOP scene holding one object: scene_camera.json, scene_gt.json (exact numbers, t
     in mm), rgb/NNNNNN.png (copied), and models/obj_NNNNNN.ply (from mesh_file, in millimetres)."""
-    from .io import atomic_write_text
+    from ..io import atomic_write_text
 
     folder = Path(root) / split / f"{scene_id:06d}"
     (folder / "rgb").mkdir(parents=True, exist_ok=True)

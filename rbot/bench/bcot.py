@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Intrinsics
+from ..camera import Intrinsics
 from .dataset import Dataset, _split_numbers, _text, exact, format_pose_rows, poses_from_rows, read_frame, read_pose_rows
-from .errors import DatasetError, InputError
+from ..errors import DatasetError, InputError
 
 _FRAME = re.compile(r"^(\d+)\.(png|jpg|jpeg)$", re.IGNORECASE)
 
@@ -41,7 +41,7 @@ def read_K(path) -> np.ndarray:
 
 
 def write_K(path, cam: Intrinsics) -> None:
-    from .io import atomic_write_text
+    from ..io import atomic_write_text
 
     K = cam.K
     atomic_write_text(path, "\n".join(" ".join(exact(x) for x in row) for row in K) + "\n")
@@ -132,7 +132,7 @@ def write_bcot_sequence(root, scene: str, obj: str, camera: Intrinsics, poses: n
     """Write one BCOT sequence: K.txt (if the scene has none), NNNN.png (copied from frame_files),
     pose.txt (exact numbers, tab-separated, a trailing tab as BCOT's files have), models/<obj>.obj
     (copied from mesh_file, which must be in millimetres)."""
-    from .io import atomic_write_text
+    from ..io import atomic_write_text
 
     root = Path(root)
     folder = root / scene / obj

@@ -1,0 +1,56 @@
+"""The compute interface: one signature per stage of a frame, and the correspondence loop built on it.
+
+A backend provides
+    lines(method, histograms, frame, T, scale, view=None, occlusion=None) -> Lines | None
+        valid correspondence lines at pose T (closest view, or `view`), their contour-location
+        distributions; occlusion(center (M, 2), Xc (M, 3)) -> keep mask, or None
+    newton_steps(method, lines, T, i) -> (T, n_steps)
+        the n_update_iterations Tikhonov-damped Newton steps of correspondence iteration i
+    confidence(lines) -> float in [0, 1]
+        mean inside/outside contrast of the segment probabilities (lines built at the scored pose)
+    update_colour_model(method, histograms, frame, T) -> bool
+        sample fg/bg pixels along the contour normals at T and update the histograms
+and inherits iterations(), the correspondence iterations of one frame; a backend may replace it
+by a fused version when there is no occlusion and no timing (the compiled one does).
+"""
+from __future__ import annotations
+
+
+class Backend:
+    name = ""
+
+    def lines(self, method, histograms, frame, T, scale, view=None, occlusion=None):
+        raise NotImplementedError
+
+    def newton_steps(self, method, lines, T, i):
+        raise NotImplementedError
+
+    def confidence(self, lines) -> float:
+        raise NotImplementedError
+
+    def update_colour_model(self, method, histograms, frame, T) -> bool:
+        raise NotImplementedError
+
+    def correspondence_iteration(self, method, histograms, frame, T, i, occlusion=None, timers=None):
+        """Lines at the scale of iteration i, then its Newton steps; (T, n_steps)."""
+        t0 = timers.tic() if timers else 0.0
+        lines = self.lines(method, histograms, frame, T, method.config.scale(i), None, occlusion)
+        if timers:
+            timers.toc("lines", t0)
+        if lines is None or len(lines) < method.config.min_valid_lines:
+            return T, 0
+        t0 = timers.tic() if timers else 0.0
+        T, n = self.newton_steps(method, lines, T, i)
+        if timers:
+            timers.toc("optimisation", t0)
+        return T, n
+
+    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
+        """The correspondence iterations `iterations` (indices) of one frame from pose T; (T, n_steps).
+        fused=False asks for the per-iteration path even where a backend has a fused one (the two
+        agree to round-off; the recovery search uses the per-iteration path)."""
+        n_steps = 0
+        for i in iterations:
+            T, n = self.correspondence_iteration(method, histograms, frame, T, i, occlusion, timers)
+            n_steps += n
+        return T, n_steps

@@ -1,0 +1,104 @@
+"""The compiled backend: the same stages as the numpy reference, in numba kernels (rbot._kernels)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _kernels
+from ..correspondence import Lines
+from .base import Backend
+from .numpy_ref import valid_projection
+
+
+class CompiledBackend(Backend):
+    name = "numba"
+
+    def __init__(self):
+        self._true = None    # (n_lines,) all-True mask: every line allowed before the kernel's own checks
+        self._counts = None  # colour-model scratch (kept all-zero between frames)
+
+    def _all_true(self, n):
+        if self._true is None or len(self._true) != n:
+            self._true = np.ones(n, dtype=bool)
+        return self._true
+
+    def lines(self, method, histograms, frame, T, scale, view=None, occlusion=None):
+        if occlusion is None:
+            if view is None:
+                view = method.templates.closest_view(T)
+            keep = self._all_true(method.config.n_lines)
+        else:
+            proj, keep = valid_projection(method, T, scale, view, occlusion)
+            view = proj.view
+        return self._build(method, histograms, frame, T, scale, view, keep)
+
+    def _build(self, method, h, frame, T, scale, view, keep):
+        cfg, cam, t = method.config, method.intrinsics, method.templates
+        M = cfg.n_lines
+        points = t.centers64[view, :M]
+        D, nseg = cfg.distribution_length, cfg.n_segments
+        buf = (np.empty(M, np.int64), np.empty((M, 2)), np.empty((M, 2)), np.empty(M), np.empty(M),
+               np.empty(M), np.empty(M), np.empty((M, D)), np.empty((M, nseg)), np.empty((M, 3)))
+        count = _kernels.build_lines(
+            frame, h.posterior_f, h.shift, h.n_bins, points, t.normals64[view, :M], t.fg_distances64[view, :M],
+            t.bg_distances64[view, :M], T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, scale, nseg,
+            method.h_f, D, method.var_min, cfg.min_continuous_distance, keep, *buf)
+        if count == 0:
+            return None
+        idx, c, n, k, dr, mean, var, prob, segf, _ = (b[:count] for b in buf)
+        return Lines(points_body=points[idx], center=c, normal=n, k=k, delta_r=dr, mean=mean, variance=var,
+                     prob=prob, seg_f=segf, scale=scale)
+
+    def newton_steps(self, method, lines, T, i):
+        cfg, cam = method.config, method.intrinsics
+        weight = method.line_weights(lines, i)
+        idx = np.arange(len(lines))
+        return _kernels.newton_updates(
+            T, lines.points_body, idx, lines.center, lines.normal, lines.k, lines.delta_r, lines.mean,
+            lines.variance, lines.prob, len(lines), weight, cam.fx, cam.fy, cam.cx, cam.cy,
+            cfg.n_update_iterations, cfg.n_global_iterations, cfg.learning_rate, cfg.tikhonov_rotation,
+            cfg.tikhonov_translation, cfg.min_valid_lines)
+
+    def confidence(self, lines) -> float:
+        return float(min(max(_kernels.contour_contrast(lines.seg_f, lines.k, lines.delta_r, len(lines)), 0.0), 1.0))
+
+    def update_colour_model(self, method, histograms, frame, T) -> bool:
+        cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
+        first = h.initialized
+        rate_f = cfg.learning_rate_f if first else 1.0
+        rate_b = cfg.learning_rate_b if first else 1.0
+        view = t.closest_view(T)
+        M = cfg.n_lines
+        size = h.n_bins**3
+        if self._counts is None or len(self._counts[0]) != size:
+            self._counts = (np.zeros(size), np.zeros(size), np.zeros(size, np.int64))
+        counts_f, counts_b, touched = self._counts
+        n_touched = _kernels.histogram_counts(
+            frame, h.shift, h.n_bins, t.centers64[view, :M], t.normals64[view, :M], t.fg_distances64[view, :M],
+            t.bg_distances64[view, :M], T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy,
+            cfg.unconsidered_line_length, cfg.considered_line_length, counts_f, counts_b, touched)
+        if first and rate_f == rate_b:
+            ok, h.scale = _kernels.update_histograms_sparse(h.raw_fg, h.raw_bg, h.posterior_f, counts_f, counts_b,
+                                                            touched, n_touched, rate_f, h.scale)
+            return bool(ok)
+        h.materialise()
+        ok = _kernels.update_histograms(h.raw_fg, h.raw_bg, h.posterior_f, counts_f, counts_b, rate_f, rate_b,
+                                        not first)
+        counts_f[touched[:n_touched]] = 0.0
+        counts_b[touched[:n_touched]] = 0.0
+        if ok:
+            h.initialized = True
+        return bool(ok)
+
+    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
+        """One fused compiled call for iterations 0..n-1 when there is no occlusion and no timing."""
+        if (not fused or occlusion is not None or (timers is not None and timers.enabled)
+                or not isinstance(iterations, range) or iterations.start != 0 or iterations.step != 1):
+            return super().iterations(method, histograms, frame, T, iterations, occlusion, timers)
+        cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
+        T, n = _kernels.track_iterations(
+            frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
+            t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, method.scales,
+            iterations.stop, cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min,
+            cfg.min_continuous_distance, method.sds, cfg.n_update_iterations, cfg.n_global_iterations,
+            cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines)
+        return T, int(n)

@@ -1,0 +1,129 @@
+"""Reports of evaluation runs: markdown tables, JSON / CSV of every number, per-frame CSV, plots."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import VARIANTS
+from .protocol import MODELED, RunResult
+
+
+def _variant_order(results) -> list[str]:
+    """RBOT's variants in RBOT's order, then any other (BCOT/BOP scenes) in sorted order."""
+    seen = {r.variant for r in results}
+    known = [v for v in list(VARIANTS) + [MODELED] if v in seen]
+    return known + sorted(seen - set(known))
+
+
+def markdown_table(results: list[RunResult], key: str = "success_5", scale: float = 100.0, fmt: str = "{:.1f}") -> str:
+    """Objects x variants table of `key` with per-variant means and the overall mean."""
+    objects = sorted({r.object for r in results})
+    variants = _variant_order(results)
+    get = {(r.object, r.variant): getattr(r, key) * scale for r in results}
+    lines = ["| object | " + " | ".join(variants) + " | mean |", "|---" * (len(variants) + 2) + "|"]
+    for o in objects:
+        vals = [get.get((o, v), float("nan")) for v in variants]
+        lines.append(f"| {o} | " + " | ".join(fmt.format(x) for x in vals) + f" | {fmt.format(np.nanmean(vals))} |")
+    means = [np.nanmean([get.get((o, v), np.nan) for o in objects]) for v in variants]
+    lines.append("| **mean** | " + " | ".join(fmt.format(x) for x in means) + f" | **{fmt.format(np.nanmean(means))}** |")
+    return "\n".join(lines)
+
+
+def write_report(results: list[RunResult], out_dir, label: str = "tracker") -> Path:
+    """report.md (tables), results.json and results.csv (every number), per-frame CSV, PNG plots."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md = [f"# Evaluation: {label}", "", f"frame step {results[0].frame_step}, {results[0].n_frames} frames per run", "",
+          "## Success rate (%), 5 cm / 5 deg", markdown_table(results), "",
+          "## Success rate (%), 2 cm / 2 deg", markdown_table(results, "success_2"), "",
+          "## Resets (RBOT protocol) or losses (no-reset protocol)", markdown_table(results, "resets", 1.0, "{:.0f}"), "",
+          "## Recoveries without a reset (no-reset protocol)", markdown_table(results, "recoveries", 1.0, "{:.0f}"), "",
+          "## Mean translation error (mm)", markdown_table(results, "mean_translation_error_mm", 1.0), "",
+          "## Mean rotation error (deg)", markdown_table(results, "mean_rotation_error_deg", 1.0), "",
+          "## Time per frame, median / p95 (ms)"]
+    md += ["| object | variant | median | p95 |", "|---|---|---|---|"]
+    md += [f"| {r.object} | {r.variant} | {r.ms_median:.2f} | {r.ms_p95:.2f} |" for r in results]
+    from ..io import atomic_write_text
+    from ..safefile import atomic_path
+
+    atomic_write_text(out / "report.md", "\n".join(md) + "\n")
+    atomic_write_text(out / "results.json", json.dumps([r.summary() for r in results], indent=1))
+    with atomic_path(out / "results.csv") as tmp, open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(results[0].summary()))
+        w.writeheader()
+        for r in results:
+            w.writerow(r.summary())
+    with atomic_path(out / "per_frame.csv") as tmp, open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["object", "variant", "frame", "translation_error_m", "rotation_error_deg", "success", "ms",
+                    "confidence", "lost"])
+        for r in results:
+            pf = r.per_frame
+            for k in range(len(pf["frame"])):
+                w.writerow([r.object, r.variant, pf["frame"][k], f"{pf['translation_error_m'][k]:.6f}",
+                            f"{pf['rotation_error_deg'][k]:.4f}", int(pf["success"][k]), f"{pf['ms'][k]:.3f}",
+                            f"{pf['confidence'][k]:.4f}", int(pf["lost"][k])])
+    plot_results(results, out)
+    return out
+
+
+def _save(fig, path: Path, dpi: int) -> None:
+    from ..safefile import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=path.suffix[1:])
+
+
+def plot_results(results: list[RunResult], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for r in results:
+        pf = r.per_frame
+        axes[0].plot(pf["frame"], np.array(pf["translation_error_m"]) * 1000, lw=0.7, label=f"{r.object}/{r.variant}")
+        axes[1].plot(pf["frame"], pf["rotation_error_deg"], lw=0.7)
+    axes[0].axhline(50, color="k", ls="--", lw=0.8)
+    axes[1].axhline(5, color="k", ls="--", lw=0.8)
+    axes[0].set_ylabel("translation error (mm)")
+    axes[1].set_ylabel("rotation error (deg)")
+    axes[1].set_xlabel("frame")
+    axes[0].set_yscale("log")
+    axes[1].set_yscale("log")
+    axes[0].set_ylim(bottom=0.1)
+    axes[1].set_ylim(bottom=0.01)
+    if len(results) <= 12:
+        axes[0].legend(fontsize=6, ncol=3)
+    fig.tight_layout()
+    _save(fig, out / "error_over_time.png", dpi=80)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(10, 2 + 0.25 * len(results)))
+    for k, r in enumerate(results):
+        s = np.array(r.per_frame["success"], dtype=float)
+        ax.imshow(s[None, :], aspect="auto", cmap="RdYlGn", vmin=0, vmax=1,
+                  extent=(r.per_frame["frame"][0], r.per_frame["frame"][-1], k - 0.4, k + 0.4))
+    ax.set_yticks(range(len(results)))
+    ax.set_yticklabels([f"{r.object}/{r.variant} {100 * r.success_5:.1f}%" for r in results], fontsize=7)
+    ax.set_ylim(-0.6, len(results) - 0.4)
+    ax.set_xlabel("frame (green: success, red: failure and reset)")
+    fig.tight_layout()
+    _save(fig, out / "success_per_frame.png", dpi=110)
+    plt.close(fig)
+    variants = _variant_order(results)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    means = [100 * np.mean([r.success_5 for r in results if r.variant == v]) for v in variants]
+    ax.bar(range(len(variants)), means, color="tab:blue")
+    for k, m in enumerate(means):
+        ax.text(k, m + 1, f"{m:.1f}", ha="center", fontsize=8)
+    ax.set_xticks(range(len(variants)))
+    ax.set_xticklabels(variants, fontsize=8)
+    ax.set_ylabel("success 5 cm / 5 deg (%)")
+    ax.set_ylim(0, 105)
+    fig.tight_layout()
+    _save(fig, out / "success_per_variant.png", dpi=110)
+    plt.close(fig)

@@ -1,0 +1,301 @@
+"""Seeded RBOT-style sequences: smooth random 6-DoF trajectories with RBOT's motion statistics,
+rendered (rbot.render) over moving backgrounds in the four RBOT variants, written in the RBOT
+layout (rbot.dataset).  Rendering is imported lazily; trajectories need no OpenGL.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..camera import RBOT_INTRINSICS, Intrinsics
+from ..geometry import exp_so3, orthonormalize
+
+#: RBOT's measured motion (evaluation.md section 2).
+RBOT_MEAN_TRANSLATION_STEP_M = 0.0156
+RBOT_MEAN_ROTATION_STEP_DEG = 7.1
+RBOT_DEPTH_RANGE_M = (0.45, 1.08)
+RBOT_BORDER_FRACTION = 0.05
+OCCLUDER_DISTANCE_M = 0.15
+
+
+def _smooth_noise(rng, n, dims, width):
+    """(n, dims) zero-mean unit-variance noise smoothed by a Gaussian of `width` frames."""
+    pad = int(4 * width) + 1
+    x = rng.standard_normal((n + 2 * pad, dims))
+    k = np.exp(-0.5 * (np.arange(-pad, pad + 1) / width) ** 2)
+    k /= np.sqrt((k * k).sum())
+    out = np.stack([np.convolve(x[:, d], k, mode="valid") for d in range(dims)], axis=1)
+    return out[:n]
+
+
+def _border_fraction(ts, radius, cam):
+    z = ts[:, 2]
+    u = cam.fx * ts[:, 0] / z + cam.cx
+    v = cam.fy * ts[:, 1] / z + cam.cy
+    ru, rv = cam.fx * radius / z, cam.fy * radius / z
+    out = (u - ru < -0.5) | (u + ru > cam.width - 0.5) | (v - rv < -0.5) | (v + rv > cam.height - 0.5)
+    return float(out.mean())
+
+
+def random_trajectory(n_frames: int, seed: int = 0, diameter: float = 0.2, intrinsics: Intrinsics = RBOT_INTRINSICS,
+                      mean_translation_step: float = RBOT_MEAN_TRANSLATION_STEP_M,
+                      mean_rotation_step_deg: float = RBOT_MEAN_ROTATION_STEP_DEG,
+                      depth_range=RBOT_DEPTH_RANGE_M, border_fraction: float = RBOT_BORDER_FRACTION) -> np.ndarray:
+    """(n_frames, 4, 4) smooth random T_camera_body with RBOT's motion statistics.
+
+    Depth stays in depth_range; the mean step between frames is mean_translation_step (m) and
+    mean_rotation_step_deg; the lateral spread is tuned so that the body's bounding sphere
+    (diameter, m) crosses the image border in about border_fraction of the frames."""
+    rng = np.random.default_rng(seed)
+    n = int(n_frames)
+    # translation: a smooth random curve in the viewing frustum (depth in depth_range, lateral
+    # position a fraction of the field of view), sampled densely, then walked along by arc
+    # length at the wanted mean step (with a smooth speed variation)
+    fine_n = 4 * n + 50
+    base = _smooth_noise(rng, fine_n, 3, 48.0)
+    z_mid, z_half = 0.5 * (depth_range[0] + depth_range[1]), 0.5 * (depth_range[1] - depth_range[0])
+    z = z_mid + z_half * np.tanh(0.9 * base[:, 2])
+    half_fov = np.array([(intrinsics.width / 2) / intrinsics.fx, (intrinsics.height / 2) / intrinsics.fy])
+    speed = np.clip(1.0 + 0.35 * _smooth_noise(np.random.default_rng([seed, 2]), n - 1, 1, 6.0)[:, 0], 0.2, 2.0)
+    walk = np.concatenate([[0.0], np.cumsum(speed)])
+    walk *= (n - 1) * mean_translation_step / max(walk[-1], 1e-12)
+
+    def positions(spread):
+        curve = np.column_stack([np.tanh(spread * base[:, :2]) * (half_fov * z[:, None]), z])
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+        target = np.mod(walk, 2 * cum[-1])
+        target = np.where(target > cum[-1], 2 * cum[-1] - target, target)  # bounce at the curve's end
+        return np.stack([np.interp(target, cum, curve[:, d]) for d in range(3)], axis=1)
+
+    lo, hi = 0.0, 3.0
+    for _ in range(25):  # bisection on the lateral spread for the border-crossing fraction
+        mid = 0.5 * (lo + hi)
+        if _border_fraction(positions(mid), diameter / 2, intrinsics) < border_fraction:
+            lo = mid
+        else:
+            hi = mid
+    ts = positions(0.5 * (lo + hi))
+    # rotation: smoothly varying angular velocity with the wanted mean angle per frame
+    omega = _smooth_noise(np.random.default_rng([seed, 3]), n, 3, 8.0)
+    omega *= np.radians(mean_rotation_step_deg) / np.linalg.norm(omega, axis=1).mean()
+    R = orthonormalize(exp_so3(rng.normal(size=3) * 2.0))
+    poses = np.zeros((n, 4, 4))
+    for i in range(n):
+        poses[i, :3, :3] = R
+        poses[i, :3, 3] = ts[i]
+        poses[i, 3, 3] = 1.0
+        R = orthonormalize(R @ exp_so3(omega[i]))
+    return poses
+
+
+def occluder_trajectory(target: np.ndarray, seed: int = 1, distance: float = OCCLUDER_DISTANCE_M,
+                        period_frames: float = 90.0) -> np.ndarray:
+    """Occluder poses circling the target at `distance` (m), always nearer the camera."""
+    rng = np.random.default_rng(seed)
+    n = len(target)
+    phase = 2 * np.pi * np.arange(n) / period_frames + 0.6 * _smooth_noise(rng, n, 1, 15.0)[:, 0]
+    offsets = np.column_stack([np.cos(phase), np.sin(phase), np.full(n, -0.9)])
+    offsets *= distance / np.linalg.norm(offsets, axis=1, keepdims=True)
+    rot = random_trajectory(n, seed=seed + 1000, mean_rotation_step_deg=4.0)
+    poses = rot.copy()
+    poses[:, :3, 3] = target[:, :3, 3] + offsets
+    return poses
+
+
+def motion_statistics(poses: np.ndarray, diameter: float | None = None, intrinsics: Intrinsics = RBOT_INTRINSICS) -> dict:
+    """Mean / median / p95 / max translation (mm) and rotation (deg) between frames, depth range,
+    and (with the diameter) the fraction of frames whose bounding sphere crosses the border."""
+    dt = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1) * 1000
+    rel = np.einsum("nji,njk->nik", poses[:-1, :3, :3], poses[1:, :3, :3])
+    dr = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    out = {
+        "translation_mm": {"mean": dt.mean(), "median": np.median(dt), "p95": np.percentile(dt, 95), "max": dt.max()},
+        "rotation_deg": {"mean": dr.mean(), "median": np.median(dr), "p95": np.percentile(dr, 95), "max": dr.max()},
+        "depth_m": (poses[:, 2, 3].min(), poses[:, 2, 3].max()),
+    }
+    if diameter is not None:
+        out["border_fraction"] = _border_fraction(poses[:, :3, 3], diameter / 2, intrinsics)
+    return out
+
+
+# ---------------------------------------------------------------------------- backgrounds
+def _photo_sources():
+    try:
+        from skimage import data
+    except ImportError:
+        return []
+    names = ["astronaut", "coffee", "chelsea"]  # cluttered colour photos
+    out = []
+    for n in names:
+        try:
+            img = getattr(data, n)()
+        except Exception:
+            continue
+        if img.ndim == 3 and img.shape[2] == 3:
+            out.append(np.ascontiguousarray(img.astype(np.uint8)))
+    return out
+
+
+def procedural_background(rng, height: int, width: int) -> np.ndarray:
+    """A cluttered, room-like texture: blurred random shapes over gradients plus fine noise."""
+    import cv2
+
+    img = np.zeros((height, width, 3), np.float32)
+    gy, gx = np.mgrid[0:height, 0:width].astype(np.float32)
+    c0, c1 = rng.uniform(40, 200, 3), rng.uniform(40, 200, 3)
+    img += c0 + (c1 - c0) * (gx / width)[..., None]
+    for _ in range(60):
+        color = rng.uniform(0, 255, 3).tolist()
+        if rng.random() < 0.5:
+            p = (int(rng.uniform(0, width)), int(rng.uniform(0, height)))
+            q = (int(p[0] + rng.uniform(-200, 200)), int(p[1] + rng.uniform(-200, 200)))
+            cv2.rectangle(img, p, q, color, -1)
+        else:
+            c = (int(rng.uniform(0, width)), int(rng.uniform(0, height)))
+            ax = (int(rng.uniform(10, 120)), int(rng.uniform(10, 120)))
+            cv2.ellipse(img, c, ax, float(rng.uniform(0, 180)), 0, 360, color, -1)
+    img = cv2.GaussianBlur(img, (0, 0), 2.0)
+    img += rng.normal(0, 8, img.shape).astype(np.float32)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+class MovingBackground:
+    """A large canvas (a photograph or a procedural texture) seen through a hand-held camera:
+    a smooth random similarity warp per frame."""
+
+    def __init__(self, intrinsics: Intrinsics, n_frames: int, seed: int = 0, photo: bool = True):
+        import cv2
+
+        rng = np.random.default_rng([seed, 77])
+        W, H = intrinsics.width, intrinsics.height
+        photos = _photo_sources() if photo else []
+        if photos:
+            src = photos[int(rng.integers(len(photos)))]
+            scale = 2.0 * max(W / src.shape[1], H / src.shape[0])
+            canvas = cv2.resize(src, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+            self.source = "photo"
+        else:
+            canvas = procedural_background(rng, 2 * H, 2 * W)
+            self.source = "procedural"
+        self.canvas = canvas
+        self.size = (W, H)
+        m = _smooth_noise(rng, n_frames, 4, 20.0)
+        ch, cw = canvas.shape[:2]
+        self.cx = cw / 2 + m[:, 0] * (cw - W) * 0.18
+        self.cy = ch / 2 + m[:, 1] * (ch - H) * 0.18
+        self.angle = m[:, 2] * 4.0
+        self.zoom = 1.0 + 0.05 * m[:, 3]
+
+    def frame(self, i: int) -> np.ndarray:
+        import cv2
+
+        W, H = self.size
+        M = cv2.getRotationMatrix2D((float(self.cx[i]), float(self.cy[i])), float(self.angle[i]), float(self.zoom[i]))
+        M[:, 2] += [W / 2 - self.cx[i], H / 2 - self.cy[i]]
+        return cv2.warpAffine(self.canvas, M, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+
+
+# ---------------------------------------------------------------------------- lighting
+def _lighting(kind: str, i: int, rng_seq):
+    from .render import Light, Lighting
+
+    if kind == "fixed":
+        return Lighting(lights=(Light(direction=(0.3, 0.5, 1.0), intensity=3.0),), ambient=(0.4, 0.4, 0.4))
+    d, inten = rng_seq
+    return Lighting(lights=(Light(direction=tuple(d[i]), intensity=float(inten[i])),), ambient=(0.3, 0.3, 0.3))
+
+
+def _dynamic_light_params(n, seed):
+    rng = np.random.default_rng([seed, 55])
+    m = _smooth_noise(rng, n, 3, 25.0)
+    d = np.column_stack([0.8 * np.tanh(m[:, 0]), 0.8 * np.tanh(m[:, 1]), np.ones(n)])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    inten = 3.0 + 1.5 * np.tanh(m[:, 2])
+    return d, inten
+
+
+@dataclass(frozen=True)
+class SequenceSpec:
+    """What to render. frame_step k renders every k-th pose of the trajectory (k x the motion)."""
+
+    n_frames: int = 1001
+    frame_step: int = 1
+    seed: int = 0
+    variants: tuple = ("a_regular", "b_dynamiclight", "c_noisy", "d_occlusion")
+    intrinsics: Intrinsics = RBOT_INTRINSICS
+    noise_sigma: float = 25.0
+    blur_sigma: float = 0.6
+    photo_background: bool = True
+
+
+def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSpec(), progress: bool = True) -> Path:
+    """Render `bodies` ({name: Body}) and write the RBOT layout under `root`.
+
+    The trajectories depend only on spec.seed (shared by all objects, as in RBOT); frames already
+    on disk are skipped so that an interrupted run resumes."""
+    import cv2
+
+    from .dataset import OCCLUDER_NAME, write_camera, write_frame, write_poses
+    from .render import Renderer
+
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    cam = spec.intrinsics
+    n_total = (spec.n_frames - 1) * spec.frame_step + 1
+    max_d = max(b.diameter for b in bodies.values())
+    traj = random_trajectory(n_total, seed=spec.seed, diameter=max_d, intrinsics=cam)[:: spec.frame_step]
+    occ = occluder_trajectory(random_trajectory(n_total, seed=spec.seed, diameter=max_d, intrinsics=cam),
+                              seed=spec.seed + 1)[:: spec.frame_step]
+    write_poses(root / "poses_first.txt", traj)
+    write_poses(root / "poses_second.txt", occ)
+    write_camera(root / "camera_calibration.txt", cam)
+    occluder.mesh.copy().apply_scale(1000.0).export(root / f"{OCCLUDER_NAME}.obj")
+    light = _dynamic_light_params(len(traj), spec.seed)
+    noise_rng_seed = [spec.seed, 99]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(bodies) * len(traj), desc="render", unit="frame")
+    for name, body in bodies.items():
+        d = root / name / "frames"
+        d.mkdir(parents=True, exist_ok=True)
+        body.mesh.copy().apply_scale(1000.0).export(root / name / f"{name}.obj")
+        bg = MovingBackground(cam, len(traj), seed=spec.seed, photo=spec.photo_background)
+        r1 = Renderer(cam, [body])
+        r2 = Renderer(cam, [body, occluder]) if "d_occlusion" in spec.variants else None
+        for i in range(len(traj)):
+            paths = {v: d / f"{v}{i:04d}.png" for v in spec.variants}
+            if all(p.exists() for p in paths.values()):
+                if bar is not None:
+                    bar.update(1)
+                continue
+            background = bg.frame(i)
+            out = {}
+            if "a_regular" in spec.variants:
+                out["a_regular"] = r1.render([traj[i]], _lighting("fixed", i, None), background, masks=False).rgb
+            if "b_dynamiclight" in spec.variants or "c_noisy" in spec.variants:
+                dyn = r1.render([traj[i]], _lighting("dynamic", i, light), background, masks=False).rgb
+                out["b_dynamiclight"] = dyn
+                if "c_noisy" in spec.variants:
+                    nrng = np.random.default_rng(noise_rng_seed + [i])
+                    noisy = dyn.astype(np.float32) + nrng.normal(0, spec.noise_sigma, dyn.shape).astype(np.float32)
+                    out["c_noisy"] = np.clip(noisy, 0, 255).astype(np.uint8)
+            if r2 is not None:
+                out["d_occlusion"] = r2.render([traj[i], occ[i]], _lighting("dynamic", i, light), background,
+                                               masks=False).rgb
+            for v, p in paths.items():
+                img = out[v]
+                if spec.blur_sigma > 0:
+                    img = cv2.GaussianBlur(img, (0, 0), spec.blur_sigma)
+                write_frame(p, img)
+            if bar is not None:
+                bar.update(1)
+        r1.close()
+        if r2 is not None:
+            r2.close()
+    if bar is not None:
+        bar.close()
+    return root

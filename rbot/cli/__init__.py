@@ -1,0 +1,49 @@
+"""The `rbot` command line: one module per command (precompute, track, evaluate, render-sequence and demo)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .. import __version__
+from ..errors import RbotError
+from . import evaluate, precompute, sequences, track
+from .common import BUNDLED, centred_body, unique_names  # noqa: F401
+from .evaluate import make_tracker_factory  # noqa: F401
+
+_centred_body = centred_body  # the name used before rbot 0.2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rbot", description="Sparse region-based 6-DoF object tracking on a CPU.")
+    parser.add_argument("--version", action="version", version=f"rbot {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    precompute.add_parser(sub)
+    sequences.add_render_sequence_parser(sub)
+    evaluate.add_parser(sub)
+    sequences.add_demo_parser(sub)
+    track.add_parser(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except RbotError as exc:
+        print(f"rbot {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:  # disk full, permissions changed during the run, ...: no traceback, outputs intact
+        print(f"rbot {args.command}: error: {exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else ""),
+              file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,128 @@
+"""`rbot evaluate`: the RBOT protocol on RBOT, BCOT or BOP datasets; the tracker factory it uses."""
+from __future__ import annotations
+
+from pathlib import Path
+
+def make_tracker_factory(preset: str, progress: bool = False, mesh_unit=None, template_config=None, **overrides):
+    """factory(dataset, object, variant) -> tracker for rbot.bench.protocol (templates cached on disk);
+    mesh_unit: unit of the dataset's meshes (default: the format's, millimetres); overrides are
+    TrackerConfig fields (e.g. motion_prediction=True)."""
+    from ..body import Body
+    from ..bench.protocol import MODELED, StaticTracker
+    from ..templates import TemplateConfig, cached_templates
+    from ..config import PRESETS
+    from ..multi import MultiTracker
+    from ..tracker import Tracker
+
+    cache = {}
+    tcfg = template_config or TemplateConfig()
+    cfg = PRESETS[preset](**overrides) if preset != "static" else None  # validated before any work
+
+    def templates_of(ds, path, name):
+        if path not in cache:
+            b = Body.from_file(path, mesh_unit if mesh_unit is not None else ds.mesh_unit, name=name)
+            cache[path] = (b, cached_templates(b, tcfg, progress=progress))
+        return cache[path]
+
+    def factory(ds, obj, variant):
+        if preset == "static":
+            return StaticTracker()
+        body, t = templates_of(ds, ds.mesh_path(obj), obj)
+        if variant == MODELED:
+            body2, t2 = templates_of(ds, ds.occluder_mesh_path(), "occluder")
+            return MultiTracker([body, body2], [t, t2], ds.camera_of(obj, "d_occlusion"), cfg)
+        return Tracker(t, ds.camera_of(obj, variant), cfg)
+
+    return factory
+
+
+def add_parser(sub):
+    p = sub.add_parser("evaluate", help="score a tracker on a dataset (RBOT, BCOT or BOP layout; RBOT protocol)")
+    p.add_argument("root", help="dataset root (RBOT, BCOT or BOP layout)")
+    p.add_argument("--format", default="auto", choices=["auto", "rbot", "bcot", "bop"],
+                   help="dataset layout (default: detected from the files)")
+    p.add_argument("--objects", nargs="+", default=None)
+    p.add_argument("--variants", nargs="+", default=None,
+                   help="RBOT: a_regular b_dynamiclight c_noisy d_occlusion d_occlusion_modeled (default: all); "
+                        "BCOT/BOP: scene names (default: every scene of each object)")
+    p.add_argument("--frame-step", type=int, default=1)
+    p.add_argument("--max-frames", type=int, default=None, help="score only frames 1..N of each sequence")
+    p.add_argument("--mesh-unit", default=None,
+                   help="unit of the dataset's meshes (default: millimetres, as RBOT, BCOT and BOP write them)")
+    p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg", "static"])
+    p.add_argument("--out", default=None, help="report folder (default ROOT/results-PRESET-stepK)")
+    p.add_argument("--prediction", action="store_true", help="constant-velocity motion prediction")
+    p.add_argument("--recovery", action="store_true", help="search for the object again when lost")
+    p.add_argument("--strips", action="store_true",
+                   help="also write an overlay strip (8 frames with the estimated contour) per run")
+    p.add_argument("--no-resets", action="store_true",
+                   help="the user's protocol: no ground-truth resets after frame 0 (counts losses and recoveries)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from ..bench.dataset import VARIANTS, open_dataset
+    from ..errors import InputError
+    from ..bench.protocol import MODELED, check_run_arguments, evaluate, sequences
+    from ..bench.report import markdown_table
+    from ..safefile import check_output_dir
+
+    ds = open_dataset(args.root, args.format)
+    variants = args.variants
+    if variants is None and ds.format == "rbot":
+        variants = list(VARIANTS) + ([MODELED] if ds.poses_second is not None else [])
+    pairs = sequences(ds, args.objects, variants)
+    for o, v in pairs:
+        check_run_arguments(ds.n_frames_of(o, "d_occlusion" if v == MODELED else v), args.frame_step, args.max_frames)
+    if args.mesh_unit is not None:
+        from ..body import parse_unit
+
+        parse_unit(args.mesh_unit)
+    out = args.out or str(Path(args.root) / f"results-{args.preset}-step{args.frame_step}")
+    check_output_dir(out, what="report folder")
+    overrides = {}
+    if args.prediction:
+        overrides["motion_prediction"] = True
+    if args.recovery:
+        overrides["recovery"] = True
+    if overrides and args.preset == "static":
+        raise InputError("--prediction / --recovery need a real tracker preset, not 'static'")
+    label = f"{args.preset}, step {args.frame_step}" + "".join(f", {k}" for k in overrides)
+    label += ", no resets" if args.no_resets else ", RBOT protocol"
+    factory = make_tracker_factory(args.preset, progress=not args.quiet, mesh_unit=args.mesh_unit, **overrides)
+    res = evaluate(factory, ds, sorted({o for o, _ in pairs}), variants, args.frame_step, out_dir=out,
+                   progress=not args.quiet, label=label, resets=not args.no_resets, max_frames=args.max_frames)
+    print(markdown_table(res))
+    if args.strips and args.preset != "static":
+        write_strips(res, ds, out, factory)
+
+    ms = np.concatenate([r.per_frame["ms"] for r in res if r.variant != MODELED] or [[0.0]])
+    print(f"time per frame (one body): median {np.median(ms):.2f} ms, p95 {np.percentile(ms, 95):.2f} ms; report in {out}")
+    return 0
+
+
+def write_strips(results, ds, out, factory):
+    """strip_<object>_<variant>.jpg: 8 evenly spaced frames with the estimated contour drawn."""
+    import numpy as np
+
+    from ..bench.dataset import write_frame
+    from ..bench.protocol import MODELED
+    from ..overlay import draw_contour, image_strip, label
+
+    for r in results:
+        tracker = factory(ds, r.object, r.variant)
+        templates = tracker.trackers[0].templates if r.variant == MODELED else tracker.templates
+        pf = r.per_frame
+        picks = np.linspace(0, len(pf["frame"]) - 1, 8).astype(int)
+        tiles = []
+        for k in picks:
+            i = pf["frame"][k]
+            img = ds.frame(r.object, "d_occlusion" if r.variant == MODELED else r.variant, i)
+            color = (0, 255, 0) if pf["success"][k] else (255, 0, 0)
+            img = draw_contour(img, templates, pf["T_est"][k], ds.camera_of(r.object, r.variant if r.variant != MODELED
+                                                                             else "d_occlusion"), color)
+            tiles.append(label(img, f"{r.object} {r.variant} frame {i}"))
+        write_frame(Path(out) / f"strip_{r.object}_{r.variant.replace('/', '_')}.jpg", image_strip(tiles, columns=4))

@@ -1,0 +1,117 @@
+"""`rbot render-sequence` (RBOT-style sequences with ground truth) and `rbot demo`."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .common import BUNDLED, centred_body, unique_names
+from .evaluate import make_tracker_factory
+
+def add_render_sequence_parser(sub):
+    p = sub.add_parser("render-sequence", help="render RBOT-style sequences with ground truth (pyrender/OSMesa)")
+    p.add_argument("root", help="output folder (RBOT layout)")
+    p.add_argument("--mesh", action="append", default=None,
+                   help="mesh file to render (repeatable; default: the bundled meshes)")
+    p.add_argument("--unit", default="m", help="unit of the --mesh files (mm, cm, m or metres per unit)")
+    p.add_argument("--no-center", action="store_true", help="keep the mesh origin (default: bounding-box middle)")
+    p.add_argument("--occluder", default=str(BUNDLED / "lbracket.obj"), help="occluder mesh (metres)")
+    p.add_argument("--frames", type=int, default=1001, help="frames per sequence, including frame 0")
+    p.add_argument("--frame-step", type=int, default=1, help="keep every k-th pose of the trajectory (k x the motion)")
+    p.add_argument("--variants", nargs="+", default=None, help="subset of a_regular b_dynamiclight c_noisy d_occlusion")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--procedural-background", action="store_true", help="no photographs")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=render_sequence)
+
+
+def render_sequence(args) -> int:
+    from ..bench.dataset import VARIANTS
+    from ..errors import InputError
+    from ..bench.sequence import SequenceSpec, motion_statistics, write_sequence
+
+    variants = tuple(args.variants or VARIANTS)
+    bad = [v for v in variants if v not in VARIANTS]
+    if bad:
+        raise InputError(f"unknown variants {bad}; use {list(VARIANTS)}")
+    if args.frames < 2 or args.frame_step < 1:
+        raise InputError("--frames must be >= 2 and --frame-step >= 1")
+    from ..safefile import check_output_dir
+
+    paths = args.mesh or [str(p) for p in sorted(BUNDLED.glob("*.obj"))]
+    check_output_dir(args.root, inputs=paths + [args.occluder], what="sequence folder")
+    unit = args.unit if args.mesh else "m"
+    bodies = {}
+    for path, name in zip(paths, unique_names(paths)):
+        b = centred_body(path, unit, not args.no_center, name)
+        bodies[b.name] = b
+    occluder = centred_body(args.occluder, "m", True)
+    spec = SequenceSpec(n_frames=args.frames, frame_step=args.frame_step, seed=args.seed, variants=variants,
+                        photo_background=not args.procedural_background)
+    t0 = time.perf_counter()
+    root = write_sequence(args.root, bodies, occluder, spec, progress=not args.quiet)
+    from ..bench.dataset import read_poses
+
+    st = motion_statistics(read_poses(Path(root) / "poses_first.txt"), max(b.diameter for b in bodies.values()))
+    print(f"{root}: {len(bodies)} objects x {len(variants)} variants x {args.frames} frames in "
+          f"{time.perf_counter() - t0:.0f} s; motion per frame {st['translation_mm']['mean']:.1f} mm / "
+          f"{st['rotation_deg']['mean']:.1f} deg, depth {st['depth_m'][0]:.2f}-{st['depth_m'][1]:.2f} m, "
+          f"border crossing {100 * st['border_fraction']:.1f} % of frames")
+    return 0
+
+
+def add_demo_parser(sub):
+    p = sub.add_parser("demo", help="render a short sequence of a bundled mesh, track it, write an overlay")
+    p.add_argument("--mesh", default=str(BUNDLED / "drill.obj"))
+    p.add_argument("--unit", default="m", help="unit of --mesh (the bundled meshes are in metres)")
+    p.add_argument("--frames", type=int, default=150, help="frames to render, including frame 0 (>= 2)")
+    p.add_argument("--out", default="demo_out")
+    p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg"])
+    p.set_defaults(func=demo)
+
+
+def demo(args) -> int:
+    import numpy as np
+
+    from ..bench.dataset import RbotDataset
+    from ..bench.protocol import RecordingTracker, run_sequence
+    from ..overlay import VideoWriter, confidence_color, draw_contour, image_strip, label
+    from ..bench.sequence import SequenceSpec, write_sequence
+
+    from ..errors import InputError
+    from ..safefile import check_output_dir
+
+    if args.frames < 2:
+        raise InputError(f"--frames must be >= 2 (frame 0 initialises, the others are tracked), got {args.frames}")
+    out = check_output_dir(args.out, inputs=[args.mesh], what="demo output folder")
+    for name in ("overlay.mp4", "overlay_strip.png", "sequence"):
+        if (out / name).exists() and ((out / name).is_dir() != (name == "sequence")):
+            raise InputError(f"{out / name} exists and is not what the demo writes there; choose another --out")
+    body = centred_body(args.mesh, args.unit, True)
+    occluder = centred_body(BUNDLED / "lbracket.obj", "m", True)
+    print(f"[demo] rendering {args.frames} frames of {body.name} (RBOT-style motion) into {out / 'sequence'}")
+    write_sequence(out / "sequence", {body.name: body}, occluder,
+                   SequenceSpec(n_frames=args.frames, variants=("a_regular",)), progress=True)
+    ds = RbotDataset(out / "sequence")
+    factory = make_tracker_factory(args.preset, progress=True)
+    print("[demo] templates (cached after the first run) and tracking")
+    tracker = factory(ds, body.name, "a_regular")
+    recorder = RecordingTracker(tracker)
+    r = run_sequence(recorder, ds, body.name, "a_regular")
+    print(f"[demo] {body.name}: success {100 * r.success_5:.1f} % (5 cm / 5 deg), {r.resets} resets, "
+          f"{r.ms_median:.2f} ms/frame median ({r.ms_p95:.2f} p95), mean error "
+          f"{r.mean_translation_error_mm:.1f} mm / {r.mean_rotation_error_deg:.2f} deg")
+    picks = set(np.linspace(1, len(recorder.results), 8).astype(int).tolist())
+    strip = []
+    with VideoWriter(out / "overlay.mp4", ds.camera.width, ds.camera.height, fps=15) as video:
+        for k, (i, res) in enumerate(zip(r.per_frame["frame"], recorder.results), 1):
+            img = draw_contour(ds.frame(body.name, "a_regular", i), tracker.templates, res.T_camera_body, ds.camera,
+                               confidence_color(res.confidence))
+            img = label(img, f"frame {i}  conf {res.confidence:.2f}")
+            video.write(img)
+            if k in picks:
+                strip.append(img)
+    from ..bench.dataset import write_frame
+
+    write_frame(out / "overlay_strip.png", image_strip(strip, columns=4))
+    print(f"[demo] overlay: {out / 'overlay.mp4'} and {out / 'overlay_strip.png'}")
+    return 0

@@ -1,0 +1,141 @@
+"""`rbot track`: poses (and an overlay) for a video, an image folder or a live camera."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .common import unique_names
+
+def add_parser(sub):
+    p = sub.add_parser("track", help="track bodies through a video, an image folder or a live camera")
+    p.add_argument("source", nargs="?", default=None, help="video file or folder of images")
+    p.add_argument("--camera-index", type=int, default=None, help="read a live camera instead of a file")
+    p.add_argument("--mesh", action="append", required=True, help="mesh file (repeat for several bodies)")
+    p.add_argument("--unit", default="m", help="mesh unit: mm, cm, m or metres per unit")
+    p.add_argument("--camera", required=True, help="camera file (JSON/YAML: fx fy cx cy width height)")
+    p.add_argument("--init-pose", action="append", required=True,
+                   help="initial T_camera_body per mesh (JSON, or a text file of 12/16 numbers)")
+    p.add_argument("--pose-unit", default="m", help="unit of translations in text pose files")
+    p.add_argument("--out", default="rbot_track_out", help="output folder (poses.jsonl)")
+    p.add_argument("--overlay", default=None, help="write an overlay video (e.g. out.mp4)")
+    p.add_argument("--show-confidence", action="store_true", help="print the confidence on the overlay")
+    p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg"])
+    p.add_argument("--no-prediction", action="store_true",
+                   help="start each frame from the last pose (default: constant-velocity prediction)")
+    p.add_argument("--no-recovery", action="store_true",
+                   help="do not search for a lost body (default: search around the last good pose)")
+    p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--n-divides", type=int, default=4, help="template views: 10 * 4^n + 2 (cached on disk)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import json
+
+    from ..body import Body
+    from ..errors import InputError
+    from ..io import FrameSource, read_camera_file, read_pose_file
+    from ..overlay import VideoWriter, confidence_color, draw_contour, label
+    from ..safefile import atomic_path, check_output_dir, check_output_file
+    from ..templates import TemplateConfig, cached_templates
+    from ..config import PRESETS
+    from ..multi import MultiTracker
+    from ..tracker import Tracker
+
+    # 1. every argument and path, before any work
+    if len(args.mesh) != len(args.init_pose):
+        raise InputError(f"got {len(args.mesh)} --mesh and {len(args.init_pose)} --init-pose: give one pose per mesh")
+    if args.source is None and args.camera_index is None:
+        raise InputError("give a video file or image folder, or --camera-index N")
+    if args.source is not None and args.camera_index is not None:
+        raise InputError("give either a video file / image folder or --camera-index, not both")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise InputError(f"--max-frames must be >= 1, got {args.max_frames}")
+    if args.source is not None and not Path(args.source).exists():
+        raise InputError(f"no such video file or image folder: {args.source}")
+    inputs = [args.source, args.camera, *args.mesh, *args.init_pose]
+    out = check_output_dir(args.out, inputs=inputs, what="--out folder")
+    log_path = check_output_file(out / "poses.jsonl", inputs=inputs, what="pose log")
+    if args.source is not None and Path(args.source).is_dir() and out.exists() and \
+            Path(args.source).resolve() == out.resolve():
+        raise InputError(f"--out {out} is the input image folder; choose another folder")
+    if args.overlay:
+        overlay = check_output_file(args.overlay, inputs=inputs + [log_path], what="--overlay video")
+        if overlay.suffix.lower() not in (".mp4", ".avi", ".mov", ".mkv"):
+            raise InputError(f"--overlay {overlay} needs a video suffix (.mp4, .avi, .mov, .mkv)")
+        if overlay.resolve() == log_path.resolve():
+            raise InputError("--overlay cannot be the pose log")
+    cam = read_camera_file(args.camera)
+    poses = [read_pose_file(p, args.pose_unit) for p in args.init_pose]
+    names = unique_names(args.mesh)
+    bodies = [Body.from_file(m, args.unit, name=n) for m, n in zip(args.mesh, names)]
+    cfg = PRESETS[args.preset](motion_prediction=not args.no_prediction, recovery=not args.no_recovery)
+    tcfg = TemplateConfig(n_divides=args.n_divides)
+    source = FrameSource(args.source, args.camera_index)
+
+    # 2. the work: outputs go to temporary files, renamed into place only when the run is complete
+    templates = [cached_templates(b, tcfg, progress=not args.quiet) for b in bodies]
+    tracker = Tracker(templates[0], cam, cfg) if len(bodies) == 1 else MultiTracker(bodies, templates, cam, cfg)
+    undistort = tracker.prepare_frame if len(bodies) == 1 else tracker.trackers[0].prepare_frame
+    draw_cam = cam.pinhole()
+    video = None
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(source) or None, desc="track", unit="frame")
+    n = 0
+    t_track = 0.0
+    try:
+        with atomic_path(log_path) as tmp_log, open(tmp_log, "w") as log:
+            for i, frame in enumerate(source):
+                if args.max_frames is not None and i >= args.max_frames:
+                    break
+                if frame.shape[:2] != cam.shape:
+                    raise InputError(f"frame {i} of {source.name} is {frame.shape[1]}x{frame.shape[0]} but the "
+                                     f"camera file says {cam.width}x{cam.height}")
+                t0 = time.perf_counter()
+                if len(bodies) == 1:
+                    if i == 0:
+                        tracker.reset(frame, poses[0])
+                    results = [tracker.track(frame, poses[0])]
+                else:
+                    if i == 0:
+                        tracker.reset(frame, poses)
+                    results = tracker.track(frame, poses)
+                t_track += time.perf_counter() - t0
+                poses = [r.T_camera_body for r in results]
+                for b, r in zip(bodies, results):
+                    log.write(json.dumps({"frame": i, "body": b.name, "T_camera_body": r.T_camera_body.tolist(),
+                                          "confidence": round(r.confidence, 4), "lost": r.lost,
+                                          "n_valid_lines": r.n_valid_lines}) + "\n")
+                if args.overlay:
+                    if video is None:
+                        video = VideoWriter(args.overlay, cam.width, cam.height, source.fps)
+                    img = undistort(frame) if cam.has_distortion else frame
+                    for t, r in zip(templates, results):
+                        img = draw_contour(img, t, r.T_camera_body, draw_cam, confidence_color(r.confidence))
+                    if args.show_confidence:
+                        img = label(img, "  ".join(f"{b.name} {r.confidence:.2f}{' LOST' if r.lost else ''}"
+                                                   for b, r in zip(bodies, results)))
+                    video.write(img)
+                n += 1
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(fps=f"{n / max(t_track, 1e-9):.0f}")
+            if n == 0:
+                raise InputError(f"{source.name} gave no frames")
+            log.flush()
+        if video is not None:
+            video.close()
+    except BaseException:
+        if video is not None:
+            video.abort()
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    print(f"tracked {n} frames of {source.name}: {1000 * t_track / max(n, 1):.2f} ms/frame; poses in "
+          f"{log_path}" + (f", overlay {args.overlay}" if args.overlay else ""))
+    return 0

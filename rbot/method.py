@@ -1,0 +1,85 @@
+"""The fixed parts of the method for one body, shared by both compute backends.
+
+`Method` holds the templates, the camera, the configuration and the constants derived from them;
+`Projection` is the closest template view at a pose, projected into the image; `StageTimers`
+collects per-stage times for benchmarks (off by default, free when off).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .camera import Intrinsics
+from .config import TrackerConfig
+from .correspondence import min_variance, step_function
+
+
+class Method:
+    """templates: rbot.Templates; intrinsics: the (pinhole) camera the frames are in; config:
+    TrackerConfig. h_f (function_length,) step template; var_min (segments^2) minimum line
+    variance; scales (int64) segment length per correspondence iteration; sds (float64) ICG-style
+    per-iteration standard deviations (px), empty for SRT3D weighting."""
+
+    def __init__(self, templates, intrinsics: Intrinsics, config: TrackerConfig):
+        self.templates = templates
+        self.intrinsics = intrinsics
+        self.config = config
+        self.h_f = step_function(config.function_length, config.function_amplitude, config.function_slope)
+        self.var_min = min_variance(config.function_amplitude, config.function_slope)
+        self.scales = np.asarray(config.scales, dtype=np.int64)
+        self.sds = np.asarray(config.standard_deviations, dtype=np.float64)
+
+    def line_weights(self, lines, i: int) -> np.ndarray:
+        """(M,) weight of each line in correspondence iteration i: 1 (SRT3D), or ICG's
+        var_min / (k^2 sd_i^2) with the iteration's standard deviation."""
+        cfg = self.config
+        if cfg.standard_deviations:
+            sd = cfg.standard_deviations[min(i, len(cfg.standard_deviations) - 1)]
+            return self.var_min / (lines.k**2 * sd * sd)
+        return np.ones(len(lines))
+
+
+class Projection:
+    """Closest view at pose T and its first n_lines template points projected into the image:
+    view; points (M, 3) body frame; Xc (M, 3) camera frame; z (M,); center (M, 2) pixels;
+    normal (M, 2) unit image normals; d_f, d_b (M,) metres; ok (M,) in front and with a normal."""
+
+    __slots__ = ("view", "points", "Xc", "z", "center", "normal", "d_f", "d_b", "ok")
+
+    def __init__(self, templates, T, n_lines, cam: Intrinsics, view=None):
+        self.view = templates.closest_view(T) if view is None else view
+        R, t = T[:3, :3], T[:3, 3]
+        self.points = templates.centers64[self.view, :n_lines]
+        self.Xc = self.points @ R.T + t
+        self.z = self.Xc[:, 2]
+        ok = self.z > 1e-3
+        z = np.where(ok, self.z, 1.0)
+        self.center = np.column_stack([cam.fx * self.Xc[:, 0] / z + cam.cx, cam.fy * self.Xc[:, 1] / z + cam.cy])
+        n = templates.normals64[self.view, :n_lines] @ R.T
+        n2 = n[:, :2]
+        norm = np.sqrt((n2 * n2).sum(axis=1))
+        ok &= norm > 1e-6
+        self.normal = n2 / np.where(norm > 1e-6, norm, 1.0)[:, None]
+        self.d_f = templates.fg_distances64[self.view, :n_lines]
+        self.d_b = templates.bg_distances64[self.view, :n_lines]
+        self.ok = ok
+
+
+class StageTimers:
+    """Milliseconds per stage of the current frame ('lines', 'optimisation', 'confidence',
+    'colour_model', 'recovery', 'occlusion'), collected only when enabled."""
+
+    def __init__(self):
+        self.enabled = False
+        self.ms: dict = {}
+
+    def tic(self) -> float:
+        return time.perf_counter() if self.enabled else 0.0
+
+    def toc(self, stage: str, t0: float) -> None:
+        if self.enabled:
+            self.ms[stage] = self.ms.get(stage, 0.0) + (time.perf_counter() - t0) * 1000.0
+
+    def clear(self) -> None:
+        self.ms = {}
