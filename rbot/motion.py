@@ -35,6 +35,12 @@ class ConstantVelocity:
             self._twist = None
         self._last = T_camera_body.copy() if q > 0 else None
 
+    def replace_last(self, T_camera_body: np.ndarray):
+        """The estimate of the current frame was refined on the same image: move the last pose
+        there and keep the velocity (a refinement is not motion)."""
+        if self._last is not None:
+            self._last = T_camera_body.copy()
+
     def predict(self, T_camera_body: np.ndarray) -> np.ndarray:
         """Pose predicted for the next frame from the given current pose."""
         if self._twist is None:

@@ -102,14 +102,19 @@ class MultiTracker:
 
         return keep
 
-    def track(self, frame, poses) -> list:
+    def refine(self, frame, poses) -> list:
+        """track() on the frame of the last reset()/track(): no prediction, not taken for motion."""
+        return self.track(frame, poses, _refine=True)
+
+    def track(self, frame, poses, _refine: bool = False) -> list:
         """Refine every body's pose; `poses` is a list of 4x4 T_camera_body, one per body."""
         if not isinstance(poses, (list, tuple)) or len(poses) != self.n_bodies:
             raise InputError(f"expected a list of {self.n_bodies} poses, got {type(poses).__name__}"
                              + (f" of length {len(poses)}" if hasattr(poses, "__len__") else ""))
         frame = self.trackers[0].prepare_frame(frame)
         T0 = [check_pose(T, f"poses[{k}]") for k, T in enumerate(poses)]
-        start = [tr.motion.predict(T) if tr.config.motion_prediction else T for tr, T in zip(self.trackers, T0)]
+        start = [tr.motion.predict(T) if tr.config.motion_prediction and not _refine else T
+                 for tr, T in zip(self.trackers, T0)]
         self._poses = list(start)
         results = [None] * self.n_bodies
         for k, tr in enumerate(self.trackers):
@@ -135,4 +140,4 @@ class MultiTracker:
         finally:
             for tr in self.trackers:
                 tr.occlusion = None
-        return [tr._remember(r) for tr, r in zip(self.trackers, results)]  # recovery is single-body only
+        return [tr._remember(r, _refine) for tr, r in zip(self.trackers, results)]  # recovery: single-body only

@@ -106,37 +106,8 @@ class Tracker:
     @classmethod
     def from_mesh(cls, mesh, intrinsics: Intrinsics, unit_in_metres=1.0, config: TrackerConfig = TrackerConfig(),
                   template_config=None, cache=True, T_body_mesh=None, progress: bool = False) -> "Tracker":
-        """Build a tracker from a mesh file (or an rbot.Body), loading cached templates when they
-        match (cache=True: ~/.cache/rbot or $RBOT_CACHE; a path: that file; False: no cache)."""
-        import trimesh
-
-        from .body import Body
-        from .templates import TemplateConfig, cached_templates, load_or_generate
-
-        if isinstance(mesh, Body):
-            body = mesh
-        elif isinstance(mesh, trimesh.Trimesh):
-            body = Body.from_trimesh(mesh, unit_in_metres, T_body_mesh)
-        elif isinstance(mesh, (str, bytes)) or hasattr(mesh, "__fspath__"):
-            body = Body.from_file(mesh, unit_in_metres, T_body_mesh)
-        else:
-            raise InputError(f"mesh must be a mesh file path, a trimesh.Trimesh or an rbot.Body, got "
-                             f"{type(mesh).__name__}")
-        if template_config is None:
-            tcfg = TemplateConfig()
-        elif isinstance(template_config, dict):
-            tcfg = TemplateConfig.from_dict(template_config)
-        elif isinstance(template_config, TemplateConfig):
-            tcfg = template_config
-        else:
-            raise InputError(f"template_config must be a TemplateConfig or a dict of its fields, got "
-                             f"{type(template_config).__name__}")
-        if cache is True:
-            t = cached_templates(body, tcfg, progress=progress)
-        elif cache is False or cache is None:
-            t = load_or_generate(body, tcfg, None, progress=progress)
-        else:
-            t = load_or_generate(body, tcfg, cache, progress=progress)  # the user's file: never overwritten
+        """Build a tracker from a mesh file, a trimesh.Trimesh or an rbot.Body (see body_and_templates)."""
+        body, t = body_and_templates(mesh, unit_in_metres, template_config, cache, T_body_mesh, progress)
         tracker = cls(t, intrinsics, config)
         tracker.body = body
         return tracker
@@ -144,13 +115,22 @@ class Tracker:
     # ------------------------------------------------------------------ the loop
     def track(self, frame, T_camera_body) -> TrackResult:
         """Refine T_camera_body (4x4, the pose predicted for this frame) on `frame` ((H, W, 3) uint8 RGB)."""
+        return self._track(frame, T_camera_body, refine=False)
+
+    def refine(self, frame, T_camera_body) -> TrackResult:
+        """The same loop on the frame of the last reset() or track() (e.g. the first frame, after
+        reset): no prediction, and the change of pose is not taken for motion by the motion model."""
+        return self._track(frame, T_camera_body, refine=True)
+
+    def _track(self, frame, T_camera_body, refine: bool) -> TrackResult:
         cfg = self.config
         frame = self.prepare_frame(frame)                                      # check inputs
         T_given = check_pose(T_camera_body)
         self.timers.clear()
-        T = self.motion.predict(T_given) if cfg.motion_prediction else T_given  # predict
+        predict = cfg.motion_prediction and not refine
+        T = self.motion.predict(T_given) if predict else T_given               # predict
         if not self._colour_model_ready(frame, T):                             # initialise the colour model
-            return self._remember(TrackResult(T_given, 0, 0.0, True, 0))
+            return self._remember(TrackResult(T_given, 0, 0.0, True, 0), refine)
         T, n = self.iterate(frame, T, range(cfg.n_corr_iterations))            # correspondence iterations
         result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
         if result.lost and cfg.recovery and self._last_good is not None:       # recover if lost
@@ -159,7 +139,7 @@ class Tracker:
             self.timers.toc("recovery", t0)
         if T_final is not None and not (cfg.recovery and result.lost):         # update the colour model
             self.update_colour_model(frame, T_final)
-        return self._remember(result)                                          # motion model, last good pose
+        return self._remember(result, refine)                                  # motion model, last good pose
 
     # ------------------------------------------------------------------ its steps
     def prepare_frame(self, frame) -> np.ndarray:
@@ -206,11 +186,14 @@ class Tracker:
         self.timers.toc("colour_model", t0)
         return ok
 
-    def _remember(self, result: TrackResult) -> TrackResult:
+    def _remember(self, result: TrackResult, refine: bool = False) -> TrackResult:
         """Stage times into the result; the velocity (full from halfway between the lost threshold
-        and 1, none when lost) and the last good pose."""
+        and 1, none when lost; kept as it was by a refinement of the same frame) and the last good pose."""
         result.timings_ms = dict(self.timers.ms)
-        if self.config.motion_prediction:
+        if refine:
+            if not result.lost:
+                self.motion.replace_last(result.T_camera_body)
+        elif self.config.motion_prediction:
             thr = self.config.lost_threshold
             quality = 0.0 if result.lost else float(np.clip(2.0 * (result.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1))
             self.motion.update(result.T_camera_body, quality)
@@ -255,6 +238,41 @@ class Tracker:
     @property
     def stage_ms(self) -> dict:
         return self.timers.ms
+
+
+def body_and_templates(mesh, unit_in_metres=1.0, template_config=None, cache=True, T_body_mesh=None,
+                       progress: bool = False):
+    """(Body, Templates) from a mesh file path, a trimesh.Trimesh or an rbot.Body. template_config:
+    a TemplateConfig or a dict of its fields. cache=True: rbot's cache (~/.cache/rbot or
+    $RBOT_CACHE, regenerated when stale); a path: that file, used if it matches, written if
+    missing, never overwritten; False: no file."""
+    import trimesh
+
+    from .body import Body
+    from .templates import TemplateConfig, cached_templates, load_or_generate
+
+    if isinstance(mesh, Body):
+        body = mesh
+    elif isinstance(mesh, trimesh.Trimesh):
+        body = Body.from_trimesh(mesh, unit_in_metres, T_body_mesh)
+    elif isinstance(mesh, (str, bytes)) or hasattr(mesh, "__fspath__"):
+        body = Body.from_file(mesh, unit_in_metres, T_body_mesh)
+    else:
+        raise InputError(f"mesh must be a mesh file path, a trimesh.Trimesh or an rbot.Body, got {type(mesh).__name__}")
+    if template_config is None:
+        tcfg = TemplateConfig()
+    elif isinstance(template_config, dict):
+        tcfg = TemplateConfig.from_dict(template_config)
+    elif isinstance(template_config, TemplateConfig):
+        tcfg = template_config
+    else:
+        raise InputError(f"template_config must be a TemplateConfig or a dict of its fields, got "
+                         f"{type(template_config).__name__}")
+    if cache is True:
+        return body, cached_templates(body, tcfg, progress=progress)
+    if cache is False or cache is None:
+        return body, load_or_generate(body, tcfg, None, progress=progress)
+    return body, load_or_generate(body, tcfg, cache, progress=progress)  # the user's file: never overwritten
 
 
 def track(frame, T_camera_body, mesh=None, intrinsics: Intrinsics | None = None, unit_in_metres=1.0,

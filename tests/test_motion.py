@@ -92,3 +92,25 @@ def test_recovery_beyond_the_basin(scene, displacement):
     assert plain[1][0] > 0.02 or plain[1][1] > 5  # outside the normal basin
     assert rec[0].recovered and not rec[0].lost
     assert rec[1][0] < 0.005 and rec[1][1] < 1.0, rec[1]
+
+
+def test_a_refinement_of_the_same_frame_is_not_motion(scene):
+    """issue 12: rbot track refines frame 0 after the reset; the constant-velocity model must not take
+    that refinement for motion (it extrapolated it, starting frame 1 9 deg off on real frames)."""
+    from rbot.geometry import exp_so3
+
+    body, t, T, frame = scene
+    T0 = T.copy()
+    T0[:3, :3] = exp_so3(np.array([0.0, 0.03, 0.0])) @ T[:3, :3]  # a start 1.7 deg and 8 mm off
+    T0[:3, 3] += [0.008, 0.0, 0.0]
+    tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True))
+    tr.reset(frame, T0)
+    refined = tr.refine(frame, T0)
+    assert not refined.lost and np.abs(refined.T_camera_body - T0).max() > 1e-4  # the pose was refined
+    assert np.array_equal(tr.motion.velocity, np.zeros(6))
+    assert np.allclose(tr.motion.predict(refined.T_camera_body), refined.T_camera_body)
+    plain = Tracker(t, CAM, TrackerConfig(motion_prediction=True))
+    plain.reset(frame, T0)
+    moved = plain.track(frame, T0)  # the same call as track(): the refinement becomes a velocity
+    assert np.abs(plain.motion.velocity).max() > 1e-3 and not np.allclose(plain.motion.predict(moved.T_camera_body),
+                                                                          moved.T_camera_body)

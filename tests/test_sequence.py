@@ -77,3 +77,32 @@ def test_written_sequence_reads_back_and_ground_truth_lines_up(tmp_path, templat
     noisy = ds.frame("drill", "c_noisy", 2).astype(float)
     dyn = ds.frame("drill", "b_dynamiclight", 2).astype(float)
     assert 15 < np.abs(noisy - dyn).mean() < 30
+
+
+def test_noise_order_and_level(tmp_path):
+    from conftest import osmesa_available
+
+    if not osmesa_available():
+        pytest.skip("OSMesa is not installed")
+    from rbot import Body, Intrinsics
+    from rbot.bench.dataset import RbotDataset
+    from rbot.bench.sequence import SequenceSpec, write_sequence
+    from rbot.errors import InputError
+    from conftest import MESHES
+
+    cam = Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128)
+    body = Body.from_file(MESHES / "house.obj", 1.0)
+    occ = Body.from_file(MESHES / "lbracket.obj", 1.0)
+    frames = {}
+    for name, kw in (("clean", dict(noise_sigma=0.0)), ("after", dict(noise_sigma=25.0)),
+                     ("before", dict(noise_sigma=25.0, noise_order="blur_then_noise"))):
+        root = tmp_path / name
+        write_sequence(root, {"house": body}, occ, SequenceSpec(n_frames=2, variants=("c_noisy", "b_dynamiclight"),
+                                                                 intrinsics=cam, blur_sigma=1.0, **kw), progress=False)
+        ds = RbotDataset(root)
+        frames[name] = (ds.frame("house", "c_noisy", 1).astype(float), ds.frame("house", "b_dynamiclight", 1).astype(float))
+    assert np.abs(frames["clean"][0] - frames["clean"][1]).max() <= 1  # sigma 0: no noise
+    resid = {k: (v[0] - frames["clean"][1]).std() for k, v in frames.items() if k != "clean"}
+    assert resid["before"] > 20 > resid["after"] > 5  # noise on top stays sharp; blurred noise is weaker
+    with pytest.raises(InputError, match="noise_order"):
+        SequenceSpec(noise_order="sideways")

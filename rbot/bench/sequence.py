@@ -228,6 +228,15 @@ class SequenceSpec:
     noise_sigma: float = 25.0
     blur_sigma: float = 0.6
     photo_background: bool = True
+    #: c_noisy only: "noise_then_blur" (Gaussian noise, then the camera blur of every variant) or
+    #: "blur_then_noise" (the blur first, the noise on top: noise stays sharp, as in real sensors)
+    noise_order: str = "noise_then_blur"
+
+    def __post_init__(self):
+        if self.noise_order not in ("noise_then_blur", "blur_then_noise"):
+            from ..errors import InputError
+
+            raise InputError(f"noise_order must be 'noise_then_blur' or 'blur_then_noise', got {self.noise_order!r}")
 
 
 def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSpec(), progress: bool = True) -> Path:
@@ -281,14 +290,17 @@ def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSp
                 out["b_dynamiclight"] = dyn
                 if "c_noisy" in spec.variants:
                     nrng = np.random.default_rng(noise_rng_seed + [i])
-                    noisy = dyn.astype(np.float32) + nrng.normal(0, spec.noise_sigma, dyn.shape).astype(np.float32)
+                    clean = dyn
+                    if spec.noise_order == "blur_then_noise" and spec.blur_sigma > 0:
+                        clean = cv2.GaussianBlur(dyn, (0, 0), spec.blur_sigma)
+                    noisy = clean.astype(np.float32) + nrng.normal(0, spec.noise_sigma, dyn.shape).astype(np.float32)
                     out["c_noisy"] = np.clip(noisy, 0, 255).astype(np.uint8)
             if r2 is not None:
                 out["d_occlusion"] = r2.render([traj[i], occ[i]], _lighting("dynamic", i, light), background,
                                                masks=False).rgb
             for v, p in paths.items():
                 img = out[v]
-                if spec.blur_sigma > 0:
+                if spec.blur_sigma > 0 and not (v == "c_noisy" and spec.noise_order == "blur_then_noise"):
                     img = cv2.GaussianBlur(img, (0, 0), spec.blur_sigma)
                 write_frame(p, img)
             if bar is not None:

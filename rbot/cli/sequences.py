@@ -20,6 +20,10 @@ def add_render_sequence_parser(sub):
     p.add_argument("--variants", nargs="+", default=None, help="subset of a_regular b_dynamiclight c_noisy d_occlusion")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--procedural-background", action="store_true", help="no photographs")
+    p.add_argument("--noise-sigma", type=float, default=25.0, help="c_noisy: Gaussian noise, grey levels")
+    p.add_argument("--blur-sigma", type=float, default=0.6, help="camera blur of every frame (px)")
+    p.add_argument("--noise-order", default="noise_then_blur", choices=["noise_then_blur", "blur_then_noise"],
+                   help="c_noisy: blur after the noise (default) or before it (sharp sensor noise)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=render_sequence)
 
@@ -45,8 +49,11 @@ def render_sequence(args) -> int:
         b = centred_body(path, unit, not args.no_center, name)
         bodies[b.name] = b
     occluder = centred_body(args.occluder, "m", True)
+    if not (0 <= args.noise_sigma <= 255 and 0 <= args.blur_sigma <= 20):
+        raise InputError("--noise-sigma must be in 0..255 grey levels and --blur-sigma in 0..20 px")
     spec = SequenceSpec(n_frames=args.frames, frame_step=args.frame_step, seed=args.seed, variants=variants,
-                        photo_background=not args.procedural_background)
+                        photo_background=not args.procedural_background, noise_sigma=args.noise_sigma,
+                        blur_sigma=args.blur_sigma, noise_order=args.noise_order)
     t0 = time.perf_counter()
     root = write_sequence(args.root, bodies, occluder, spec, progress=not args.quiet)
     from ..bench.dataset import read_poses

@@ -97,13 +97,17 @@ def run(args) -> int:
                                      f"camera file says {cam.width}x{cam.height}")
                 t0 = time.perf_counter()
                 if len(bodies) == 1:
-                    if i == 0:
+                    if i == 0:  # learn the colour model at the given pose, then refine it on the same frame
                         tracker.reset(frame, poses[0])
-                    results = [tracker.track(frame, poses[0])]
+                        results = [tracker.refine(frame, poses[0])]
+                    else:
+                        results = [tracker.track(frame, poses[0])]
                 else:
                     if i == 0:
                         tracker.reset(frame, poses)
-                    results = tracker.track(frame, poses)
+                        results = tracker.refine(frame, poses)
+                    else:
+                        results = tracker.track(frame, poses)
                 t_track += time.perf_counter() - t0
                 poses = [r.T_camera_body for r in results]
                 for b, r in zip(bodies, results):
