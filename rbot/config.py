@@ -35,6 +35,12 @@ class TrackerConfig:
     recovery: when a frame is lost, search hypotheses around the last good pose (and do not update
         the colour model with a lost pose).
     recovery_max_hypotheses: bound on the hypotheses tried per lost frame (each costs ~3/7 of a frame).
+    normalised_confidence: divide the confidence by the contrast the colour model itself allows
+        (ColorHistograms.separability), so that image noise, which lowers both, does not read as loss.
+    global_search: with recovery, when the local search has failed, search the whole image: regions
+        whose colours the colour model calls foreground, and pose hypotheses there (rbot.recovery.GlobalSearch).
+    global_hypotheses_per_frame: hypotheses the global search refines per lost frame (the search
+        continues over the following frames when it needs more).
     """
 
     n_lines: int = 200
@@ -63,6 +69,9 @@ class TrackerConfig:
     prediction_gain: float = 1.0
     recovery: bool = False
     recovery_max_hypotheses: int = 12
+    normalised_confidence: bool = False
+    global_search: bool = False
+    global_hypotheses_per_frame: int = 12
 
     def __post_init__(self):
         def need(cond, msg):
@@ -118,6 +127,7 @@ class TrackerConfig:
         need(0.0 <= self.prediction_gain <= 2.0, "prediction_gain must be in [0, 2]")
         need(isinstance(self.recovery_max_hypotheses, (int, np.integer)) and self.recovery_max_hypotheses >= 1,
              "recovery_max_hypotheses must be an integer >= 1")
+        need(1 <= self.global_hypotheses_per_frame <= 1000, "global_hypotheses_per_frame must be in 1..1000")
 
     @property
     def n_segments(self) -> int:

@@ -82,6 +82,14 @@ class ColorHistograms:
             self.posterior_f = np.where(s > 0, self.raw_fg / np.where(s > 0, s, 1.0), 0.5)
         return ok
 
+    def separability(self) -> float:
+        """E_fg[p_f] - E_bg[p_f]: the inside/outside contrast of the posteriors that a perfect pose
+        would show under this colour model (1 for disjoint colours, 0 for identical ones)."""
+        tf, tb = float(self.raw_fg.sum()), float(self.raw_bg.sum())
+        if tf <= 0 or tb <= 0:
+            return 0.0
+        return float(self.raw_fg @ self.posterior_f) / tf - float(self.raw_bg @ self.posterior_f) / tb
+
     def reset(self):
         self.raw_fg[:] = 0.0
         self.raw_bg[:] = 0.0

@@ -21,7 +21,7 @@ from .geometry import check_pose
 from .histograms import ColorHistograms
 from .method import Method, StageTimers
 from .motion import ConstantVelocity
-from .recovery import LocalSearch
+from .recovery import Recovery
 
 
 @dataclass
@@ -93,7 +93,7 @@ class Tracker:
         self.method = Method(templates, intrinsics, config)
         self.histograms = ColorHistograms(config.n_bins)
         self.motion = ConstantVelocity(config.prediction_gain)
-        self.recovery = LocalSearch()
+        self.recovery = Recovery()  # any object with search(); note(lost) is called after each frame if it has one
         self.timers = StageTimers()  # tracker.profile = True fills TrackResult.timings_ms (benchmarks)
         self.occlusion = None  # callable(center (M, 2), Xc (M, 3)) -> keep mask, set by MultiTracker
         self._last_good = None
@@ -176,6 +176,8 @@ class Tracker:
             self.timers.toc("confidence", t0)
             return TrackResult(T_given, n_valid, 0.0, True, n_iter, view), None
         confidence = self.backend.confidence(lines)
+        if self.config.normalised_confidence:
+            confidence = min(1.0, confidence / max(self.histograms.separability(), 0.05))
         self.timers.toc("confidence", t0)
         return TrackResult(T, n_valid, confidence, confidence < self.config.lost_threshold, n_iter, view), T
 
@@ -190,6 +192,9 @@ class Tracker:
         """Stage times into the result; the velocity (full from halfway between the lost threshold
         and 1, none when lost; kept as it was by a refinement of the same frame) and the last good pose."""
         result.timings_ms = dict(self.timers.ms)
+        note = getattr(self.recovery, "note", None)
+        if note is not None:
+            note(result.lost)
         if refine:
             if not result.lost:
                 self.motion.replace_last(result.T_camera_body)

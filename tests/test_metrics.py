@@ -45,3 +45,48 @@ def test_opt_auc():
     assert opt_auc(np.full(10, 1.0), d) == pytest.approx(0.0)
     # error of 0.1 d: thresholds (j + 0.5) * 0.0002 >= 0.01 for j >= 50 -> 50 of 100 succeed
     assert opt_auc(np.full(4, 0.01), d) == pytest.approx(10.0)
+
+
+def test_symmetric_rotation_error_ignores_the_axis():
+    from rbot.bench.metrics import symmetric_rotation_error_deg
+    from rbot.geometry import exp_so3
+
+    R = exp_so3(np.array([0.3, -0.2, 0.5]))
+    about_axis = R @ exp_so3(np.array([0.0, 0.0, 1.2]))  # 69 deg about the body z axis
+    assert symmetric_rotation_error_deg(about_axis, R, [0, 0, 1]) < 1e-6
+    tilted = R @ exp_so3(np.array([np.radians(7.0), 0.0, 0.0]))
+    assert abs(symmetric_rotation_error_deg(tilted, R, [0, 0, 1]) - 7.0) < 1e-6
+
+
+def test_silhouette_iou_by_ray_casting():
+    import trimesh
+
+    from rbot import Intrinsics
+    from rbot.bench.metrics import silhouette_iou
+
+    cam = Intrinsics(500.0, 500.0, 159.5, 119.5, 320, 240)
+    box = trimesh.creation.box([0.1, 0.1, 0.1])
+    T = np.eye(4)
+    T[2, 3] = 1.0
+    assert silhouette_iou(box.ray, T, T, box.vertices, cam, stride=1) == 1.0
+    S = T.copy()
+    S[0, 3] = 0.05  # half a box to the side: IoU = 1/3 (front faces 50 px wide, shifted 25 px)
+    assert abs(silhouette_iou(box.ray, S, T, box.vertices, cam, stride=1) - 1 / 3) < 0.03
+    far = T.copy()
+    far[0, 3] = 0.5
+    assert silhouette_iou(box.ray, far, T, box.vertices, cam, stride=1) == 0.0
+    behind = T.copy()
+    behind[2, 3] = -1.0
+    assert np.isnan(silhouette_iou(box.ray, behind, behind, box.vertices, cam))
+
+
+def test_loss_table_counts():
+    from rbot.bench.protocol import RunResult
+    from rbot.bench.report import loss_counts, loss_table
+
+    pf = {"frame": [1, 2, 3, 4, 5], "success": [True, True, False, False, False], "lost": [False, True, True, False, True],
+          "iou": [0.95, 0.9, 0.2, 0.3, 0.9]}
+    r = RunResult("o", "a_regular", 1, 5, 0.4, 0.4, 0, 0, 0, 1, 1, float("nan"), per_frame=pf)
+    c = loss_counts([r])["o"]
+    assert c.tolist() == [2, 1, 2, 1, 1, 1]  # 2 really wrong (1 flagged), 2 good (1 false alarm), 1 ambiguous
+    assert "| o | 2 | 50.0 | 2 | 50.0 | 1 | 100.0 |" in loss_table([r])

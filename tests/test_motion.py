@@ -114,3 +114,70 @@ def test_a_refinement_of_the_same_frame_is_not_motion(scene):
     moved = plain.track(frame, T0)  # the same call as track(): the refinement becomes a velocity
     assert np.abs(plain.motion.velocity).max() > 1e-3 and not np.allclose(plain.motion.predict(moved.T_camera_body),
                                                                           moved.T_camera_body)
+
+
+@requires_render
+def test_global_search_finds_a_body_that_jumped_out_of_the_local_reach(scene):
+    """The drill jumps 15 cm across the image: the local search (around the last good pose) cannot
+    reach it; the global search finds it from the colour model's foreground regions in the first lost
+    frame, flags that frame still lost (a candidate), and the next frame confirms it."""
+    body, t, T, img = scene
+    T2 = T.copy()
+    T2[:3, 3] += [0.15, 0.05, 0.0]
+    img2 = render_over_photo([body], [T2])
+    out = {}
+    for global_search in (False, True):
+        tr = Tracker(t, CAM, TrackerConfig(recovery=True, global_search=global_search, normalised_confidence=True))
+        tr.reset(img, T)
+        P, flags = T, []
+        for _ in range(3):
+            r = tr.track(img2, P)
+            P = r.T_camera_body
+            flags.append(r.lost)
+        out[global_search] = (flags, pose_errors(P, T2))
+    assert out[False][1][0] > 0.05  # the local search does not reach it
+    flags, (e_t, e_r) = out[True]
+    assert flags == [True, False, False] and e_t < 0.005 and e_r < 1.0
+
+
+def test_colour_candidates_find_the_foreground_region():
+    from rbot.histograms import ColorHistograms
+    from rbot.recovery import colour_candidates
+
+    h = ColorHistograms(16)
+    fg = np.tile(np.array([[200, 30, 30]], np.uint8), (500, 1))
+    bg = np.tile(np.array([[30, 120, 200]], np.uint8), (500, 1))
+    h.update(fg, bg, 1.0, 1.0)
+    frame = np.zeros((128, 160, 3), np.uint8)
+    frame[:] = (30, 120, 200)
+    frame[40:80, 100:140] = (200, 30, 30)  # a 40 x 40 px foreground square centred at (119.5, 59.5)
+    (u, v, size), = colour_candidates(h, frame)
+    assert abs(u - 119.5) < 3 and abs(v - 59.5) < 3 and 30 < size < 50
+    assert h.separability() > 0.99
+    h2 = ColorHistograms(16)
+    h2.update(fg, fg, 1.0, 1.0)
+    assert abs(h2.separability()) < 1e-12  # identical colours: nothing to separate
+
+
+@requires_render
+def test_normalised_confidence_stays_above_the_threshold_on_noisy_frames(scene):
+    """issue 12: on frames blurred and then hit by noise of 25 grey levels, the plain confidence at the
+    right pose falls (toward the lost threshold); the normalised one, divided by what the colour model
+    itself can separate, stays above the threshold at every right pose."""
+    import cv2
+
+    body, t, T, img = scene
+    rng = np.random.default_rng(5)
+
+    def noisy():
+        b = cv2.GaussianBlur(img, (0, 0), 1.0).astype(np.float32)
+        return np.clip(b + rng.normal(0, 25, img.shape), 0, 255).astype(np.uint8)
+
+    frames = [noisy() for _ in range(6)]
+    conf = {}
+    for name, cfg in (("plain", TrackerConfig()), ("normalised", TrackerConfig(normalised_confidence=True, n_bins=16))):
+        tr = Tracker(t, CAM, cfg)
+        tr.reset(frames[0], T)
+        conf[name] = [tr.track(f, T).confidence for f in frames[1:]]
+    assert min(conf["normalised"]) > TrackerConfig().lost_threshold
+    assert np.mean(conf["normalised"]) > np.mean(conf["plain"]) + 0.1, conf

@@ -53,3 +53,77 @@ def opt_auc(errors_m, diameter_m: float) -> float:
     thresholds = (np.arange(100) + 0.5) * 0.002 * diameter_m
     success = (e[None, :] <= thresholds[:, None]).mean(axis=1)
     return float(20.0 * success.mean())
+
+
+def symmetric_rotation_error_deg(R_est: np.ndarray, R_gt: np.ndarray, axis: np.ndarray) -> float:
+    """Rotation error that ignores rotations about a body-frame symmetry axis (unit (3,)): the angle
+    between the axis as the two rotations place it, in degrees (what a silhouette can show)."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    c = float(np.clip((np.asarray(R_est) @ a) @ (np.asarray(R_gt) @ a), -1.0, 1.0))
+    return float(np.degrees(np.arccos(c)))
+
+
+def silhouette_iou(ray, T_est, T_gt, vertices: np.ndarray, intrinsics, stride: int = 4) -> float:
+    """IoU of the projected silhouettes of the body at two poses, by ray casting (trimesh/embree
+    `ray` of the body-frame mesh) on a grid of every `stride`-th pixel over the union of the two
+    projected vertex boxes, clipped to the image; nan when neither is in front of the camera in the
+    image."""
+    cam = intrinsics
+    boxes = []
+    for T in (T_est, T_gt):
+        X = vertices @ T[:3, :3].T + T[:3, 3]
+        if (X[:, 2] <= 1e-3).any():
+            continue
+        u = cam.fx * X[:, 0] / X[:, 2] + cam.cx
+        v = cam.fy * X[:, 1] / X[:, 2] + cam.cy
+        boxes.append((u.min(), v.min(), u.max(), v.max()))
+    if not boxes:
+        return float("nan")
+    b = np.array(boxes)
+    u0, v0 = max(0.0, np.floor(b[:, 0].min())), max(0.0, np.floor(b[:, 1].min()))
+    u1, v1 = min(cam.width - 1.0, np.ceil(b[:, 2].max())), min(cam.height - 1.0, np.ceil(b[:, 3].max()))
+    if u1 < u0 or v1 < v0:
+        return float("nan")
+    uu, vv = np.meshgrid(np.arange(u0, u1 + 1, stride), np.arange(v0, v1 + 1, stride))
+    d_cam = np.stack([(uu.ravel() - cam.cx) / cam.fx, (vv.ravel() - cam.cy) / cam.fy, np.ones(uu.size)], axis=1)
+    hits = []
+    for T in (T_est, T_gt):
+        R, t = T[:3, :3], T[:3, 3]
+        if t[2] <= 0:
+            hits.append(np.zeros(len(d_cam), dtype=bool))
+            continue
+        origin = -R.T @ t
+        hits.append(ray.intersects_any(np.tile(origin, (len(d_cam), 1)), d_cam @ R))
+    union = np.logical_or(*hits).sum()
+    return float(np.logical_and(*hits).sum() / union) if union else float("nan")
+
+
+class Scorer:
+    """Per-frame scores beyond the RBOT rule, for one body: ADD and ADD-S at 0.1 d, the
+    symmetry-aware rotation error and success (when the body has a symmetry axis), and the
+    projected-silhouette IoU with the truth (for scoring loss detection).
+
+    vertices (N, 3) body frame, metres (subsampled to at most max_vertices for ADD / ADD-S);
+    faces (F, 3); diameter (m); symmetry_axis: body-frame axis (3,) or None."""
+
+    def __init__(self, vertices, faces, diameter: float, symmetry_axis=None, max_vertices: int = 2000):
+        import trimesh
+
+        v = np.asarray(vertices, dtype=np.float64)
+        self.diameter = float(diameter)
+        self.symmetry_axis = None if symmetry_axis is None else np.asarray(symmetry_axis, dtype=np.float64)
+        step = max(1, len(v) // max_vertices)
+        self.points = v[::step]
+        self._ray = trimesh.Trimesh(v, np.asarray(faces), process=False).ray
+
+    def score(self, T_est, T_gt, intrinsics) -> dict:
+        e_t = translation_error_m(T_est[:3, 3], T_gt[:3, 3])
+        out = {"add_ok": add_error(T_est, T_gt, self.points) <= 0.1 * self.diameter,
+               "adds_ok": adds_error(T_est, T_gt, self.points) <= 0.1 * self.diameter,
+               "iou": silhouette_iou(self._ray, T_est, T_gt, self.points, intrinsics)}
+        if self.symmetry_axis is not None:
+            e_s = symmetric_rotation_error_deg(T_est[:3, :3], T_gt[:3, :3], self.symmetry_axis)
+            out["rotation_error_sym_deg"] = e_s
+            out["success_sym"] = e_t <= 0.05 and e_s <= 5.0
+        return out

@@ -68,6 +68,8 @@ class RunResult:
     ms_p95: float
     add_01d: float
     recoveries: int = 0
+    adds_01d: float = float("nan")
+    success_sym: float = float("nan")
     per_frame: dict = field(default_factory=dict, repr=False)
 
     def summary(self) -> dict:
@@ -78,11 +80,13 @@ class RunResult:
 
 def run_sequence(tracker, dataset, obj: str, variant: str, frame_step: int = 1,
                  vertices: np.ndarray | None = None, diameter: float | None = None, progress=None,
-                 resets: bool = True, max_frames: int | None = None) -> RunResult:
+                 resets: bool = True, max_frames: int | None = None, scorer=None) -> RunResult:
     """Run the RBOT protocol on one object x variant (variant MODELED tracks the occluder too).
 
     resets=False is the user's protocol: no ground-truth resets after frame 0; `resets` in the
-    result then counts losses (a success followed by a failure) and `recoveries` the reverse."""
+    result then counts losses (a success followed by a failure) and `recoveries` the reverse.
+    scorer (rbot.bench.metrics.Scorer) adds ADD / ADD-S, the symmetry-aware success and the
+    silhouette IoU per frame; the resets always follow the RBOT rule."""
     modeled = variant == MODELED
     img_variant = "d_occlusion" if modeled else variant
     gt = dataset.poses_of(obj, img_variant)
@@ -101,6 +105,8 @@ def run_sequence(tracker, dataset, obj: str, variant: str, frame_step: int = 1,
         tracker.reset(frame, gt[idx[0]])
         pose = gt[idx[0]].copy()
     et, er, ok5, ok2, ms, adds, conf, lost, est = [], [], [], [], [], [], [], [], []
+    extra = {}
+    cam = dataset.camera_of(obj, img_variant) if scorer is not None else None
     n_resets = 0
     recoveries = 0
     for i in idx[1:]:
@@ -125,6 +131,9 @@ def run_sequence(tracker, dataset, obj: str, variant: str, frame_step: int = 1,
         ok2.append(e_t <= 0.02 and e_r <= 2.0)
         if vertices is not None and diameter:
             adds.append(add_error(pose, gt[i], vertices) <= 0.1 * diameter)
+        if scorer is not None:
+            for k, v in scorer.score(pose, gt[i], cam).items():
+                extra.setdefault(k, []).append(v)
         if not resets:
             if len(ok5) > 1 and ok5[-2] and not ok5[-1]:
                 n_resets += 1
@@ -151,9 +160,11 @@ def run_sequence(tracker, dataset, obj: str, variant: str, frame_step: int = 1,
         success_5=float(np.mean(ok5)), success_2=float(np.mean(ok2)),
         mean_translation_error_mm=float(np.mean(et) * 1000), mean_rotation_error_deg=float(np.mean(er)),
         resets=n_resets, recoveries=recoveries, ms_median=float(np.median(ms_a)), ms_p95=float(np.percentile(ms_a, 95)),
-        add_01d=float(np.mean(adds)) if adds else float("nan"),
+        add_01d=float(np.mean(adds if adds else extra.get("add_ok", [np.nan]))),
+        adds_01d=float(np.mean(extra.get("adds_ok", [np.nan]))),
+        success_sym=float(np.mean(extra.get("success_sym", [np.nan]))),
         per_frame={"frame": idx[1:], "translation_error_m": et, "rotation_error_deg": er, "success": ok5, "ms": ms,
-                   "confidence": conf, "lost": lost, "T_est": est})
+                   "confidence": conf, "lost": lost, "T_est": est, **extra})
 
 
 def check_run_arguments(n_frames: int, frame_step: int, max_frames: int | None) -> None:
@@ -195,12 +206,13 @@ def sequences(ds, objects=None, variants=None) -> list[tuple[str, str]]:
 
 def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 1, out_dir=None,
              make_vertices=None, progress: bool = True, label: str = "tracker", resets: bool = True,
-             max_frames: int | None = None, format: str = "auto") -> list[RunResult]:
+             max_frames: int | None = None, format: str = "auto", make_scorer=None) -> list[RunResult]:
     """Run `make_tracker(dataset, obj, variant)` over objects x variants and write the report.
 
     root: a dataset (RBOT, BCOT or BOP layout; `format` 'auto' detects it) or an opened dataset.
     variants may include MODELED ('d_occlusion_modeled'); the factory then returns a two-body tracker.
-    make_vertices(dataset, obj) -> ((N, 3) vertices in metres, diameter) enables ADD."""
+    make_vertices(dataset, obj) -> ((N, 3) vertices in metres, diameter) enables ADD;
+    make_scorer(dataset, obj) -> rbot.bench.metrics.Scorer adds ADD-S, symmetry-aware success and IoU."""
     ds = root if hasattr(root, "poses_of") else open_dataset(root, format)
     pairs = sequences(ds, objects, variants)
     lengths = [len(ds.poses_of(o, "d_occlusion" if v == MODELED else v)) for o, v in pairs]
@@ -217,14 +229,16 @@ def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 
 
         bar = tqdm(total=n_total, desc=f"evaluate {label}", unit="frame")
     results = []
-    vertices = {}
+    vertices, scorers = {}, {}
     for obj, v in pairs:
         if make_vertices is not None and obj not in vertices:
             vertices[obj] = make_vertices(ds, obj)
+        if make_scorer is not None and obj not in scorers:
+            scorers[obj] = make_scorer(ds, obj)
         verts, diam = vertices.get(obj, (None, None))
         tracker = make_tracker(ds, obj, v)
         results.append(run_sequence(tracker, ds, obj, v, frame_step, verts, diam, progress=bar, resets=resets,
-                                    max_frames=max_frames))
+                                    max_frames=max_frames, scorer=scorers.get(obj)))
     if bar is not None:
         bar.close()
     if out_dir is not None:

@@ -18,6 +18,46 @@ def _variant_order(results) -> list[str]:
     return known + sorted(seen - set(known))
 
 
+#: A frame whose projected silhouette overlaps the true one by less than this IoU is "really wrong":
+#: the tracker should say it is lost. Measured on rbot's sequences (docs/results.md): 99.9 % of the
+#: frames that meet the RBOT rule have an IoU of 0.906 or more (99 %: 0.947), while the RBOT failures
+#: of symmetric rotations and small errors keep IoUs of 0.9-0.98, which no contour-based signal can
+#: tell from right.
+IOU_WRONG = 0.9
+
+
+def loss_counts(results, iou_wrong: float = IOU_WRONG) -> dict:
+    """Per object: frames really wrong (IoU < iou_wrong) and how many were flagged lost; good frames
+    (RBOT success) and how many were flagged (false alarms); frames that fail the RBOT rule with a
+    right-looking silhouette (symmetric rotations and small errors) and how many were flagged."""
+    out = {}
+    for r in results:
+        pf = r.per_frame
+        if "iou" not in pf:
+            continue
+        iou = np.array(pf["iou"], dtype=float)
+        ok = np.array(pf["success"], dtype=bool)
+        lost = np.array(pf["lost"], dtype=bool)
+        wrong = np.isfinite(iou) & (iou < iou_wrong)
+        ambiguous = ~ok & ~wrong
+        c = out.setdefault(r.object, np.zeros(6, dtype=int))
+        c += [wrong.sum(), (lost & wrong).sum(), ok.sum(), (lost & ok).sum(), ambiguous.sum(), (lost & ambiguous).sum()]
+    return out
+
+
+def loss_table(results, iou_wrong: float = IOU_WRONG) -> str:
+    rows = ["| object | really wrong frames | flagged lost (%) | good frames | flagged lost (%) "
+            "| RBOT failures that look right | flagged lost (%) |", "|---|---|---|---|---|---|---|"]
+    pct = lambda a, b: f"{100 * a / b:.1f}" if b else "-"  # noqa: E731
+    total = np.zeros(6, dtype=int)
+    for o, c in sorted(loss_counts(results, iou_wrong).items()):
+        total += c
+        rows.append(f"| {o} | {c[0]} | {pct(c[1], c[0])} | {c[2]} | {pct(c[3], c[2])} | {c[4]} | {pct(c[5], c[4])} |")
+    c = total
+    rows.append(f"| **all** | {c[0]} | {pct(c[1], c[0])} | {c[2]} | {pct(c[3], c[2])} | {c[4]} | {pct(c[5], c[4])} |")
+    return "\n".join(rows)
+
+
 def markdown_table(results: list[RunResult], key: str = "success_5", scale: float = 100.0, fmt: str = "{:.1f}") -> str:
     """Objects x variants table of `key` with per-variant means and the overall mean."""
     objects = sorted({r.object for r in results})
@@ -43,7 +83,16 @@ def write_report(results: list[RunResult], out_dir, label: str = "tracker") -> P
           "## Recoveries without a reset (no-reset protocol)", markdown_table(results, "recoveries", 1.0, "{:.0f}"), "",
           "## Mean translation error (mm)", markdown_table(results, "mean_translation_error_mm", 1.0), "",
           "## Mean rotation error (deg)", markdown_table(results, "mean_rotation_error_deg", 1.0), "",
-          "## Time per frame, median / p95 (ms)"]
+          ]
+    if any(np.isfinite(r.success_sym) for r in results):
+        md += ["## Success rate (%), 5 cm / 5 deg with the symmetry-aware rotation error (bodies with an axis)",
+               markdown_table(results, "success_sym"), ""]
+    if any(np.isfinite(r.adds_01d) for r in results):
+        md += ["## ADD (%) at 0.1 d", markdown_table(results, "add_01d"), "",
+               "## ADD-S (%) at 0.1 d", markdown_table(results, "adds_01d"), ""]
+    if any("iou" in r.per_frame for r in results):
+        md += [f"## Loss detection (silhouette IoU with the truth < {IOU_WRONG} = really wrong)", loss_table(results), ""]
+    md += ["## Time per frame, median / p95 (ms)"]
     md += ["| object | variant | median | p95 |", "|---|---|---|---|"]
     md += [f"| {r.object} | {r.variant} | {r.ms_median:.2f} | {r.ms_p95:.2f} |" for r in results]
     from ..io import atomic_write_text
@@ -58,14 +107,17 @@ def write_report(results: list[RunResult], out_dir, label: str = "tracker") -> P
             w.writerow(r.summary())
     with atomic_path(out / "per_frame.csv") as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
+        optional = [k for k in ("iou", "rotation_error_sym_deg", "success_sym", "adds_ok")
+                    if any(k in r.per_frame for r in results)]
         w.writerow(["object", "variant", "frame", "translation_error_m", "rotation_error_deg", "success", "ms",
-                    "confidence", "lost"])
+                    "confidence", "lost"] + optional)
         for r in results:
             pf = r.per_frame
             for k in range(len(pf["frame"])):
                 w.writerow([r.object, r.variant, pf["frame"][k], f"{pf['translation_error_m'][k]:.6f}",
                             f"{pf['rotation_error_deg'][k]:.4f}", int(pf["success"][k]), f"{pf['ms'][k]:.3f}",
-                            f"{pf['confidence'][k]:.4f}", int(pf["lost"][k])])
+                            f"{pf['confidence'][k]:.4f}", int(pf["lost"][k])]
+                           + [f"{float(pf[o][k]):.4f}" if o in pf else "" for o in optional])
     plot_results(results, out)
     return out
 

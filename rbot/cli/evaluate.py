@@ -57,8 +57,45 @@ def add_parser(sub):
                    help="also write an overlay strip (8 frames with the estimated contour) per run")
     p.add_argument("--no-resets", action="store_true",
                    help="the user's protocol: no ground-truth resets after frame 0 (counts losses and recoveries)")
+    p.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS",
+                   help="body-frame symmetry axis of an object (x, y, z or three numbers, e.g. mug=z): adds the "
+                        "symmetry-aware success beside the RBOT rule (repeatable)")
+    p.add_argument("--no-scores", action="store_true",
+                   help="skip ADD / ADD-S, symmetry-aware success and silhouette IoU (loss detection) per frame")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
+
+
+def parse_symmetry(items) -> dict:
+    """{'mug': (0, 0, 1)} from ['mug=z'] (axis x, y, z or 'ax,ay,az')."""
+    from ..errors import InputError
+
+    out = {}
+    for item in items:
+        name, sep, axis = item.partition("=")
+        axes = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+        try:
+            a = axes[axis.strip().lower()] if axis.strip().lower() in axes else tuple(float(v) for v in axis.split(","))
+        except ValueError:
+            a = ()
+        if not sep or not name or len(a) != 3 or not any(a):
+            raise InputError(f"--symmetry {item!r}: expected OBJECT=AXIS with AXIS x, y, z or three numbers")
+        out[name] = a
+    return out
+
+
+def make_scorer_factory(mesh_unit=None, symmetry=None):
+    """make_scorer(dataset, object) -> rbot.bench.metrics.Scorer for the evaluation."""
+    from ..bench.metrics import Scorer
+    from ..body import Body
+
+    symmetry = symmetry or {}
+
+    def make(ds, obj):
+        b = Body.from_file(ds.mesh_path(obj), mesh_unit if mesh_unit is not None else ds.mesh_unit, name=obj)
+        return Scorer(b.vertices, b.faces, b.diameter, symmetry.get(obj))
+
+    return make
 
 
 def run(args) -> int:
@@ -92,9 +129,15 @@ def run(args) -> int:
         raise InputError("--prediction / --recovery need a real tracker preset, not 'static'")
     label = f"{args.preset}, step {args.frame_step}" + "".join(f", {k}" for k in overrides)
     label += ", no resets" if args.no_resets else ", RBOT protocol"
+    symmetry = parse_symmetry(args.symmetry)
+    unknown = sorted(set(symmetry) - {o for o, _ in pairs})
+    if unknown:
+        raise InputError(f"--symmetry names objects that are not evaluated: {unknown}")
     factory = make_tracker_factory(args.preset, progress=not args.quiet, mesh_unit=args.mesh_unit, **overrides)
+    scorer = None if args.no_scores else make_scorer_factory(args.mesh_unit, symmetry)
     res = evaluate(factory, ds, sorted({o for o, _ in pairs}), variants, args.frame_step, out_dir=out,
-                   progress=not args.quiet, label=label, resets=not args.no_resets, max_frames=args.max_frames)
+                   progress=not args.quiet, label=label, resets=not args.no_resets, max_frames=args.max_frames,
+                   make_scorer=scorer)
     print(markdown_table(res))
     if args.strips and args.preset != "static":
         write_strips(res, ds, out, factory)

@@ -1,0 +1,77 @@
+"""Ablation of tracker options on one dataset: each configuration under the RBOT protocol and without
+resets, with the symmetry-aware success, loss detection against the silhouette IoU and the cost of
+lost frames.
+
+Usage: .venv/bin/python scripts/ablation.py ROOT [--variants ...] [--frame-step 1] [--symmetry mug=z]
+       [--configs plain defaults ...] [--out table.md]
+Configurations (TrackerConfig overrides) are named in CONFIGS below.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from rbot.bench.protocol import evaluate
+from rbot.bench.report import IOU_WRONG, loss_counts
+from rbot.cli import make_tracker_factory
+from rbot.cli.evaluate import make_scorer_factory, parse_symmetry
+
+PR = dict(motion_prediction=True, recovery=True)
+CONFIGS = {
+    "plain": {},
+    "plain, 16 bins": dict(n_bins=16),
+    "plain, normalised confidence": dict(normalised_confidence=True),
+    "prediction + recovery": PR,
+    "+ normalised confidence": dict(PR, normalised_confidence=True),
+    "+ normalised confidence, 16 bins": dict(PR, normalised_confidence=True, n_bins=16),
+    "+ normalised confidence, global search": dict(PR, normalised_confidence=True, global_search=True),
+    "+ normalised confidence, 16 bins, global search": dict(PR, normalised_confidence=True, n_bins=16,
+                                                            global_search=True),
+}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("root")
+    ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
+    ap.add_argument("--frame-step", type=int, default=1)
+    ap.add_argument("--symmetry", action="append", default=["mug=z"])
+    ap.add_argument("--configs", nargs="+", default=list(CONFIGS))
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    scorer = make_scorer_factory(None, parse_symmetry(args.symmetry))
+    rows = ["| configuration | RBOT protocol (%) | symmetry-aware (%) | no resets (%) | no resets, "
+            "symmetry-aware (%) | losses | really wrong frames flagged (%) | good frames flagged (%) "
+            "| median ms | p95 ms | lost frames p95 ms |", "|---" * 11 + "|"]
+    for name in args.configs:
+        ov = CONFIGS[name]
+        out = {}
+        for resets in (True, False):
+            res = evaluate(make_tracker_factory("srt3d", **ov), args.root, variants=args.variants,
+                           frame_step=args.frame_step, progress=False, resets=resets, make_scorer=scorer)
+            succ = np.concatenate([np.array(r.per_frame["success"]) for r in res])
+            sym = np.concatenate([np.array(r.per_frame.get("success_sym", r.per_frame["success"])) for r in res])
+            lost = np.concatenate([np.array(r.per_frame["lost"]) for r in res])
+            ms = np.concatenate([np.array(r.per_frame["ms"]) for r in res])
+            c = sum(loss_counts(res).values())
+            out[resets] = dict(succ=100 * succ.mean(), sym=100 * sym.mean(), losses=sum(r.resets for r in res),
+                               recall=100 * c[1] / max(c[0], 1), false=100 * c[3] / max(c[2], 1), n_wrong=c[0],
+                               med=np.median(ms), p95=np.percentile(ms, 95),
+                               lost_p95=np.percentile(ms[lost], 95) if lost.any() else float("nan"))
+            print(name, "RBOT" if resets else "no-reset", out[resets], flush=True)
+        a, b = out[True], out[False]
+        rows.append(f"| {name} | {a['succ']:.1f} | {a['sym']:.1f} | {b['succ']:.1f} | {b['sym']:.1f} | {b['losses']} | "
+                    f"{b['recall']:.0f} of {b['n_wrong']} | {b['false']:.1f} | {a['med']:.2f} | {a['p95']:.2f} | "
+                    f"{b['lost_p95']:.1f} |")
+    text = (f"Dataset {args.root}, variants {' '.join(args.variants)}, frame step {args.frame_step}; symmetry "
+            f"{' '.join(args.symmetry)}; really wrong = silhouette IoU < {IOU_WRONG} (no-reset runs); time per "
+            "frame from the RBOT-protocol runs, lost frames from the no-reset runs.\n\n" + "\n".join(rows) + "\n")
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text)
+
+
+if __name__ == "__main__":
+    main()
