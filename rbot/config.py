@@ -163,3 +163,8 @@ class TrackerConfig:
 
 
 PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}
+
+#: What `rbot track` adds to a preset by default: the best combination measured on rbot's sequences
+#: (docs/results.md, ablation): constant-velocity prediction, recovery of lost frames, the
+#: confidence normalised by the colour model's separability, 16 histogram bins per channel.
+TRACK_DEFAULTS = dict(motion_prediction=True, recovery=True, normalised_confidence=True, n_bins=16)

@@ -88,7 +88,9 @@ class ColorHistograms:
         tf, tb = float(self.raw_fg.sum()), float(self.raw_bg.sum())
         if tf <= 0 or tb <= 0:
             return 0.0
-        return float(self.raw_fg @ self.posterior_f) / tf - float(self.raw_bg @ self.posterior_f) / tb
+        # einsum, not @: a BLAS dot may wake BLAS threads, which stall when the other cores are busy
+        return (float(np.einsum("i,i->", self.raw_fg, self.posterior_f)) / tf
+                - float(np.einsum("i,i->", self.raw_bg, self.posterior_f)) / tb)
 
     def reset(self):
         self.raw_fg[:] = 0.0

@@ -3,7 +3,7 @@
 Usage: .venv/bin/python scripts/noise_study.py WORKDIR [--frames 300] [--out docs/results/noise]
 Renders (once, resumable) the c_noisy variant of the bundled meshes for every condition into
 WORKDIR/<condition>, runs the RBOT protocol with the plain SRT3D preset and with the `rbot track`
-defaults (prediction + recovery), and writes a table (noise.md) and a plot (noise.png): success
+defaults (and with the previous defaults, prediction + recovery), and writes a table (noise.md) and a plot (noise.png): success
 rate, median confidence at correct poses (RBOT success frames) and the share of correct frames
 flagged lost.
 """
@@ -16,11 +16,13 @@ import numpy as np
 
 from rbot.bench.protocol import evaluate
 from rbot.cli import BUNDLED, centred_body, make_tracker_factory
+from rbot.config import TRACK_DEFAULTS
 
 CONDITIONS = [(0.0, "noise_then_blur")] + [(s, o) for s in (10.0, 25.0, 40.0)
                                            for o in ("noise_then_blur", "blur_then_noise")]
 BLUR = 1.0
-CONFIGS = {"plain SRT3D": {}, "prediction + recovery": dict(motion_prediction=True, recovery=True)}
+CONFIGS = {"plain SRT3D": {}, "prediction + recovery (rbot track before)": dict(motion_prediction=True, recovery=True),
+           "rbot track defaults": dict(TRACK_DEFAULTS)}
 
 
 def render(root: Path, sigma: float, order: str, frames: int):

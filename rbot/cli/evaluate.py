@@ -53,6 +53,10 @@ def add_parser(sub):
     p.add_argument("--out", default=None, help="report folder (default ROOT/results-PRESET-stepK)")
     p.add_argument("--prediction", action="store_true", help="constant-velocity motion prediction")
     p.add_argument("--recovery", action="store_true", help="search for the object again when lost")
+    p.add_argument("--track-defaults", action="store_true",
+                   help="what rbot track uses by default: prediction, recovery, normalised confidence, 16 bins")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="any TrackerConfig field, e.g. --set n_bins=16 --set normalised_confidence=true (repeatable)")
     p.add_argument("--strips", action="store_true",
                    help="also write an overlay strip (8 frames with the estimated contour) per run")
     p.add_argument("--no-resets", action="store_true",
@@ -64,6 +68,30 @@ def add_parser(sub):
                    help="skip ADD / ADD-S, symmetry-aware success and silhouette IoU (loss detection) per frame")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
+
+
+def parse_settings(items) -> dict:
+    """{'n_bins': 16, 'normalised_confidence': True} from ['n_bins=16', 'normalised_confidence=true']:
+    values as JSON (numbers, true/false, lists), validated by TrackerConfig."""
+    import json
+    from dataclasses import fields
+
+    from ..config import TrackerConfig
+    from ..errors import InputError
+
+    names = {f.name for f in fields(TrackerConfig)}
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or name not in names:
+            raise InputError(f"--set {item!r}: expected FIELD=VALUE with a TrackerConfig field ({', '.join(sorted(names))})")
+        try:
+            v = json.loads(value.strip().lower() if value.strip().lower() in ("true", "false") else value)
+        except json.JSONDecodeError:
+            raise InputError(f"--set {item!r}: {value!r} is not a number, true/false or a JSON list") from None
+        out[name] = tuple(v) if isinstance(v, list) else v
+    TrackerConfig(**out)  # refuse bad values before any work
+    return out
 
 
 def parse_symmetry(items) -> dict:
@@ -120,14 +148,17 @@ def run(args) -> int:
         parse_unit(args.mesh_unit)
     out = args.out or str(Path(args.root) / f"results-{args.preset}-step{args.frame_step}")
     check_output_dir(out, what="report folder")
-    overrides = {}
+    from ..config import TRACK_DEFAULTS
+
+    overrides = dict(TRACK_DEFAULTS) if args.track_defaults else {}
     if args.prediction:
         overrides["motion_prediction"] = True
     if args.recovery:
         overrides["recovery"] = True
+    overrides.update(parse_settings(args.set))
     if overrides and args.preset == "static":
         raise InputError("--prediction / --recovery need a real tracker preset, not 'static'")
-    label = f"{args.preset}, step {args.frame_step}" + "".join(f", {k}" for k in overrides)
+    label = f"{args.preset}, step {args.frame_step}" + "".join(f", {k}" if v is True else f", {k}={v}" for k, v in overrides.items())
     label += ", no resets" if args.no_resets else ", RBOT protocol"
     symmetry = parse_symmetry(args.symmetry)
     unknown = sorted(set(symmetry) - {o for o, _ in pairs})

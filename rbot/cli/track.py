@@ -24,6 +24,11 @@ def add_parser(sub):
                    help="start each frame from the last pose (default: constant-velocity prediction)")
     p.add_argument("--no-recovery", action="store_true",
                    help="do not search for a lost body (default: search around the last good pose)")
+    p.add_argument("--plain", action="store_true",
+                   help="the preset as published: no prediction, no recovery, absolute confidence, the preset's "
+                        "histogram bins (default: rbot's measured best, see docs/results.md)")
+    p.add_argument("--global-search", action="store_true",
+                   help="experimental: when the local search fails, look for the body anywhere in the image")
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--n-divides", type=int, default=4, help="template views: 10 * 4^n + 2 (cached on disk)")
     p.add_argument("--quiet", action="store_true")
@@ -39,7 +44,7 @@ def run(args) -> int:
     from ..overlay import VideoWriter, confidence_color, draw_contour, label
     from ..safefile import atomic_path, check_output_dir, check_output_file
     from ..templates import TemplateConfig, cached_templates
-    from ..config import PRESETS
+    from ..config import PRESETS, TRACK_DEFAULTS
     from ..multi import MultiTracker
     from ..tracker import Tracker
 
@@ -70,7 +75,16 @@ def run(args) -> int:
     poses = [read_pose_file(p, args.pose_unit) for p in args.init_pose]
     names = unique_names(args.mesh)
     bodies = [Body.from_file(m, args.unit, name=n) for m, n in zip(args.mesh, names)]
-    cfg = PRESETS[args.preset](motion_prediction=not args.no_prediction, recovery=not args.no_recovery)
+    overrides = {} if args.plain else dict(TRACK_DEFAULTS)
+    if args.no_prediction:
+        overrides["motion_prediction"] = False
+    if args.no_recovery:
+        overrides["recovery"] = False
+    if args.global_search:
+        if not overrides.get("recovery"):
+            raise InputError("--global-search needs recovery (drop --no-recovery / --plain)")
+        overrides["global_search"] = True
+    cfg = PRESETS[args.preset](**overrides)
     tcfg = TemplateConfig(n_divides=args.n_divides)
     source = FrameSource(args.source, args.camera_index)
 
