@@ -45,22 +45,35 @@ class LocalSearch:
     success from 56 % to 50 %)."""
 
     def search(self, tracker, frame, T_given, result, T_final):
-        cfg = tracker.config
-        coarse = range(min(3, cfg.n_corr_iterations))
-        best_T, best_conf = None, result.confidence
-        for T_h in local_hypotheses(tracker.last_good_pose, cfg, tracker.intrinsics):
-            T, _ = tracker.iterate(frame, T_h, coarse, fused=False)
-            r, _ = tracker.evaluate(frame, T_given, T, 0)
-            if r.confidence > best_conf and r.n_valid_lines >= cfg.min_valid_lines:
-                best_T, best_conf = T, r.confidence
-        if best_T is None:
+        found = refine_best(tracker, frame, T_given, result,
+                            local_hypotheses(tracker.last_good_pose, tracker.config, tracker.intrinsics),
+                            floor=result.confidence)
+        if found is None:
             return result, T_final
-        T, n = tracker.iterate(frame, best_T, range(len(coarse), cfg.n_corr_iterations))
-        r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
-        if p is None or r.lost or r.confidence <= result.confidence:
-            return result, T_final
+        r, p = found
         r.recovered = True
         return r, p
+
+
+def refine_best(tracker, frame, T_given, result, hypotheses, floor: float):
+    """Refine each hypothesis with the coarse correspondence iterations, keep the most confident
+    above `floor`, finish it with the fine iterations: (result, pose) if that is no longer lost
+    and more confident than `result`, else None."""
+    cfg = tracker.config
+    coarse = range(min(3, cfg.n_corr_iterations))
+    best_T, best_conf = None, floor
+    for T_h in hypotheses:
+        T, _ = tracker.iterate(frame, T_h, coarse, fused=False)
+        r, _ = tracker.evaluate(frame, T_given, T, 0)
+        if r.confidence > best_conf and r.n_valid_lines >= cfg.min_valid_lines:
+            best_T, best_conf = T, r.confidence
+    if best_T is None:
+        return None
+    T, n = tracker.iterate(frame, best_T, range(len(coarse), cfg.n_corr_iterations))
+    r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
+    if p is None or r.lost or r.confidence <= result.confidence:
+        return None
+    return r, p
 
 
 def colour_candidates(histograms, frame, max_candidates: int = 3, step: int = 4, threshold: float = 0.6,
@@ -127,20 +140,11 @@ class GlobalSearch:
         return out[:budget]
 
     def search(self, tracker, frame, T_given, result, T_final):
-        cfg = tracker.config
-        coarse = range(min(3, cfg.n_corr_iterations))
-        best_T, best_conf = None, -1.0
-        for T_h in self.hypotheses(tracker, frame, cfg.global_hypotheses_per_frame):
-            T, _ = tracker.iterate(frame, T_h, coarse, fused=False)
-            r, _ = tracker.evaluate(frame, T_given, T, 0)
-            if r.confidence > best_conf and r.n_valid_lines >= cfg.min_valid_lines:
-                best_T, best_conf = T, r.confidence
-        if best_T is None:
+        found = refine_best(tracker, frame, T_given, result,
+                            self.hypotheses(tracker, frame, tracker.config.global_hypotheses_per_frame), floor=-1.0)
+        if found is None:
             return result, T_final
-        T, n = tracker.iterate(frame, best_T, range(len(coarse), cfg.n_corr_iterations))
-        r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
-        if p is None or r.lost or r.confidence <= result.confidence:
-            return result, T_final
+        r, _ = found
         r.lost = True  # a candidate: found only if the next frame confirms it
         r.recovered = True
         return r, None
