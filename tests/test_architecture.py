@@ -92,3 +92,11 @@ def test_old_module_paths_still_import_with_a_deprecation_warning(old, new, name
     with pytest.warns(DeprecationWarning, match=f"rbot.{old} moved"):
         mod = importlib.import_module(f"rbot.{old}")
     assert getattr(mod, name) is getattr(importlib.import_module(f"rbot.bench.{new}"), name)
+
+
+def test_tracker_backend_still_compares_equal_to_its_name(templates_cache):
+    from rbot import Intrinsics, Tracker, TrackerConfig
+
+    _, t = templates_cache("house", n_divides=1, n_points=60)
+    tr = Tracker(t, Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128), TrackerConfig(n_lines=60), backend="numpy")
+    assert tr.backend == "numpy" and tr.backend != "numba" and tr.backend.name == "numpy"

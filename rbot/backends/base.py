@@ -19,6 +19,17 @@ from __future__ import annotations
 class Backend:
     name = ""
 
+    def __eq__(self, other):  # `tracker.backend == "numba"` keeps working (it was the name before 0.2)
+        if isinstance(other, str):
+            return other == self.name
+        return self is other
+
+    def __hash__(self):
+        return id(self)
+
+    def __repr__(self):
+        return f"<rbot backend {self.name!r}>"
+
     def lines(self, method, histograms, frame, T, scale, view=None, occlusion=None):
         raise NotImplementedError
 
