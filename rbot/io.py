@@ -328,6 +328,7 @@ class FrameSource:
                 n += 1
                 yield np.ascontiguousarray(img[..., ::-1])
             self._cap.release()
-            if self._path is not None and (n == 0 or (expected > 1 and n < expected - 1)):
+            # containers may misreport their frame count by a few frames; a damaged file stops far short
+            if self._path is not None and (n == 0 or (expected > 1 and n < 0.9 * expected - 1)):
                 raise InputError(f"video {self._path} stopped decoding after {n} of {expected} frames: the file is "
                                  "damaged or truncated (re-encode it, e.g. ffmpeg -i in.mp4 out.mp4)")

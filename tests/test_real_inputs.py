@@ -432,16 +432,16 @@ def test_R30_image_folders_are_sorted_naturally(tmp_path):
 
 
 def test_R31_garbled_video_is_an_error(tmp_path):
+    """A video whose frame data is damaged but whose index is intact opens, claims 30 frames and decodes
+    2: before, `rbot track` said "tracked 2 frames" and exited 0."""
     _video(tmp_path / "v.mp4", n=30)
     data = bytearray((tmp_path / "v.mp4").read_bytes())
-    for k in range(len(data) // 3, len(data), 7):
-        data[k] = 0
+    index = bytes(data).find(b"moov")
+    data[int(0.1 * index):int(0.5 * index)] = bytes(int(0.5 * index) - int(0.1 * index))
     (tmp_path / "bad.mp4").write_bytes(bytes(data))
-    try:
-        src = FrameSource(tmp_path / "bad.mp4")
-    except InputError:
-        return  # refused at the door: also a clear error
-    with pytest.raises(InputError, match="damaged|stopped decoding"):
+    src = FrameSource(tmp_path / "bad.mp4")
+    assert len(src) == 30
+    with pytest.raises(InputError, match="stopped decoding after [0-9]+ of 30 frames"):
         list(src)
 
 
