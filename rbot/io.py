@@ -110,12 +110,6 @@ def _storage_nodes(cv2, fs) -> dict:
     return out
 
 
-def _number(path, key, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputError(f"{path}: {key} must be a number, got {v!r}")
-    return v
-
-
 def read_camera_file(path) -> Intrinsics:
     """Camera file -> Intrinsics (pixel centres at integers, OpenCV axes).
 
@@ -144,12 +138,12 @@ def read_camera_file(path) -> Intrinsics:
             missing = [k for k in ("fx", "fy", "cx", "cy") if k not in d]
             if missing:
                 raise InputError(f"{path}: missing {missing}; a camera file needs fx, fy, cx, cy (or K), width, height")
-            fx, fy, cx, cy = (_number(path, k, d[k]) for k in ("fx", "fy", "cx", "cy"))
+            fx, fy, cx, cy = (d[k] for k in ("fx", "fy", "cx", "cy"))  # Intrinsics checks each is a number
         size = next(((d[a], d[b]) for a, b in _SIZE_KEYS if a in d and b in d), None)
         if size is None:
             raise InputError(f"{path}: missing the image size; a camera file needs width and height "
                              "(or image_width and image_height)")
-        w, h = (_number(path, "width", size[0]), _number(path, "height", size[1]))
+        w, h = size
         dkey = next((k for k in _DIST_KEYS if k in d), None)
         if dkey is not None:
             dist = d[dkey]
@@ -157,10 +151,10 @@ def read_camera_file(path) -> Intrinsics:
                 dist = ()
             if not isinstance(dist, (list, tuple)):
                 raise InputError(f"{path}: {dkey} must be a list of OpenCV distortion coefficients, got {dist!r}")
-            dist = [_number(path, dkey, x) for x in dist]
+            dist = list(dist)
         else:
             named = [k for k in ("k1", "k2", "p1", "p2", "k3") if k in d]
-            dist = [_number(path, k, d.get(k, 0.0)) for k in ("k1", "k2", "p1", "p2", "k3")] if named else []
+            dist = [d.get(k, 0.0) for k in ("k1", "k2", "p1", "p2", "k3")] if named else []
             if dist and "k3" not in d:
                 dist = dist[:4]
         return Intrinsics(fx, fy, cx, cy, w, h, tuple(dist))
@@ -216,17 +210,18 @@ def read_pose_file(path, unit="m") -> np.ndarray:
         T = _pose_numbers(path, d["T_camera_body"])
         unit = d.get("unit", unit)
     else:
-        lines = [line.split("#", 1)[0].replace(",", " ").replace(";", " ") for line in text.splitlines()]
+        lines = [line.split("#", 1)[0] for line in text.splitlines()]
         lines = [line for line in lines if line.strip()]
-        while lines and not all(_is_float(w) for w in lines[0].split()) and len(lines) > 1:
+        while len(lines) > 1 and split_numbers(lines[0]) is None:
             lines = lines[1:]  # a header line of column names (r11 ... tz), as RBOT writes
-        words = " ".join(lines).split()
-        try:
-            vals = [float(x) for x in words]
-        except ValueError:
-            bad = next(w for w in words if not _is_float(w))
-            raise InputError(f"{path}: a text pose file holds 12 or 16 numbers; {bad[:30]!r} is not a number "
-                             "(comment lines start with #)") from None
+        vals = []
+        for line in lines:
+            row = split_numbers(line)
+            if row is None:
+                bad = next(w for w in line.replace(",", " ").replace(";", " ").split() if split_numbers(w) is None)
+                raise InputError(f"{path}: a text pose file holds 12 or 16 numbers; {bad[:30]!r} is not a number "
+                                 "(comment lines start with #)")
+            vals += row
         T = _pose_numbers(path, vals)
     scale = parse_unit(unit)
     T[:3, 3] *= scale
@@ -240,12 +235,13 @@ def read_pose_file(path, unit="m") -> np.ndarray:
     return T
 
 
-def _is_float(w: str) -> bool:
+def split_numbers(line: str):
+    """Floats of a line separated by whitespace, commas or semicolons; None if a word is not a number."""
+    words = line.replace(",", " ").replace(";", " ").split()
     try:
-        float(w)
-        return True
+        return [float(x) for x in words]
     except ValueError:
-        return False
+        return None
 
 
 def write_pose_file(path, T: np.ndarray) -> None:

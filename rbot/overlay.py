@@ -64,18 +64,14 @@ class VideoWriter:
     and renamed onto `path` by close(); abort() (or close after an error) leaves `path` untouched."""
 
     def __init__(self, path, width: int, height: int, fps: float = 30.0):
-        import os
-        import tempfile
         from pathlib import Path
 
         import cv2
 
+        from .safefile import temp_beside
+
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=self.path.suffix or ".mp4",
-                                   dir=self.path.parent)
-        os.close(fd)
-        self._tmp = Path(tmp)
+        self._tmp = temp_beside(self.path, self.path.suffix or ".mp4")
         self._w = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
         if not self._w.isOpened():
             from .errors import InputError
@@ -88,14 +84,11 @@ class VideoWriter:
 
     def close(self):
         """Finish the video and move it onto its path."""
-        import os
+        from .safefile import replace_into
 
         self._w.release()
         if self._tmp is not None:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self._tmp, 0o666 & ~umask)
-            os.replace(self._tmp, self.path)
+            replace_into(self._tmp, self.path)
             self._tmp = None
 
     def abort(self):

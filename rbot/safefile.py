@@ -68,26 +68,33 @@ def check_output_dir(path, inputs=(), what: str = "output folder") -> Path:
     return path
 
 
-@contextmanager
-def atomic_path(path, suffix: str | None = None):
-    """Yields a temporary path beside `path` (same suffix, so that writers that pick a format by
-    suffix still work); on success it is renamed onto `path`, on any error it is removed and
-    `path` is left as it was."""
+def temp_beside(path, suffix: str | None = None) -> Path:
+    """A new empty temporary file in the folder of `path` (created if needed), with the same suffix
+    (writers that pick a format by suffix still work)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix if suffix is not None else path.suffix,
                                dir=path.parent)
     os.close(fd)
-    tmp = Path(tmp)
+    return Path(tmp)
+
+
+def replace_into(tmp, path) -> None:
+    """Give a finished temporary file the usual permissions and rename it onto `path`."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
+@contextmanager
+def atomic_path(path, suffix: str | None = None):
+    """Yields a temporary path beside `path`; on success it is renamed onto `path`, on any error it
+    is removed and `path` is left as it was."""
+    tmp = temp_beside(path, suffix)
     try:
         yield tmp
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+        replace_into(tmp, path)
     except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
+        tmp.unlink(missing_ok=True)
         raise

@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from ..camera import Intrinsics
-from .dataset import Dataset, _split_numbers, _text, exact, format_pose_rows, poses_from_rows, read_frame, read_pose_rows
+from ..io import split_numbers
+from .dataset import Dataset, _text, exact, format_pose_rows, poses_from_rows, read_frame, read_pose_rows
 from ..errors import DatasetError, InputError
 
 _FRAME = re.compile(r"^(\d+)\.(png|jpg|jpeg)$", re.IGNORECASE)
@@ -31,7 +32,7 @@ def read_K(path) -> np.ndarray:
         line = line.split("#", 1)[0]
         if not line.strip():
             continue
-        v = _split_numbers(line)
+        v = split_numbers(line)
         if v is None:
             raise DatasetError(f"{path}:{lineno}: expected numbers of K, got {line.strip()[:60]!r}")
         vals += v

@@ -56,7 +56,7 @@ class BopDataset(Dataset):
         self._scenes = {str(s.relative_to(self.root)): s for s in scenes}
         self._seq = {}      # (object, scene) -> (ids, rows (N, 12))
         self.skipped = []   # (object, scene, reason)
-        self._cams = {}
+        self._cams, self._poses = {}, {}
         for name, folder in self._scenes.items():
             self._index_scene(name, folder)
 
@@ -132,8 +132,12 @@ class BopDataset(Dataset):
         return self._cams[scene]
 
     def poses_of(self, obj: str, scene: str) -> np.ndarray:
-        _, rows = self._get(obj, scene)
-        return poses_from_rows(self._scenes[scene] / "scene_gt.json", rows, [f"{obj}#{k}" for k in range(len(rows))])
+        key = (obj, scene)
+        if key not in self._poses:  # checked and projected once; the evaluation asks several times
+            _, rows = self._get(obj, scene)
+            self._poses[key] = poses_from_rows(self._scenes[scene] / "scene_gt.json", rows,
+                                               [f"{obj}#{k}" for k in range(len(rows))])
+        return self._poses[key]
 
     def n_frames_of(self, obj: str, scene: str) -> int:
         return len(self._get(obj, scene)[0])

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..camera import Intrinsics
 from ..errors import DatasetError, InputError
+from ..io import atomic_write_text, read_text, split_numbers
 
 VARIANTS = ("a_regular", "b_dynamiclight", "c_noisy", "d_occlusion")
 RBOT_OBJECTS = ("ape", "bakingsoda", "benchviseblue", "broccolisoup", "cam", "can", "cat", "clown", "cube",
@@ -25,18 +26,7 @@ OCCLUDER_NAME = "squirrel_small"
 
 
 def _text(path, what: str) -> str:
-    from ..io import read_text
-
     return read_text(path, what, error=DatasetError)
-
-
-def _split_numbers(line: str):
-    """Floats of a row separated by whitespace, commas or semicolons; None if a word is not a number."""
-    words = line.replace(",", " ").replace(";", " ").split()
-    try:
-        return [float(x) for x in words]
-    except ValueError:
-        return None
 
 
 def read_pose_rows(path, what: str = "pose") -> tuple[np.ndarray, list[int]]:
@@ -50,7 +40,7 @@ def read_pose_rows(path, what: str = "pose") -> tuple[np.ndarray, list[int]]:
         line = line.split("#", 1)[0]
         if not line.strip():
             continue
-        vals = _split_numbers(line)
+        vals = split_numbers(line)
         if vals is None:
             if rows:
                 raise DatasetError(f"{path}:{lineno}: malformed pose row {line.strip()[:60]!r}") from None
@@ -114,8 +104,6 @@ def format_pose_rows(poses: np.ndarray, unit_in_metres: float = 0.001, sep: str 
 def write_poses(path, poses: np.ndarray) -> None:
     """Write (N, 4, 4) poses (m) as RBOT rows with a header, translation in millimetres (full
     precision: the rows read back to the same numbers)."""
-    from ..io import atomic_write_text
-
     lines = ["r11\tr12\tr13\tr21\tr22\tr23\tr31\tr32\tr33\ttx\tty\ttz"] + format_pose_rows(poses)
     atomic_write_text(path, "\n".join(lines) + "\n")
 
@@ -135,7 +123,7 @@ def read_camera(path, image_size: tuple[int, int] | None = None) -> Intrinsics:
         line = line.split("#", 1)[0]
         if not line.strip():
             continue
-        vals = _split_numbers(line)
+        vals = split_numbers(line)
         if vals is None:
             header = line.lower().replace(",", " ").split()
             continue
@@ -165,8 +153,6 @@ def read_camera(path, image_size: tuple[int, int] | None = None) -> Intrinsics:
 
 def write_camera(path, cam: Intrinsics) -> None:
     """RBOT's camera_calibration.txt: header, then fx fy cx cy k1 k2 p1 p2 (cx, cy + 0.5)."""
-    from ..io import atomic_write_text
-
     d = list(cam.distortion) + [0.0] * (4 - len(cam.distortion))
     if len(d) > 4 and any(d[4:]):
         raise InputError("RBOT's camera file holds k1 k2 p1 p2 only; this camera has higher-order distortion")

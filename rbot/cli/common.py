@@ -25,7 +25,7 @@ def centred_body(path, unit, center: bool, name: str | None = None):
         return Body.from_file(path, unit, name=name)  # Body gives the error message
     T = np.eye(4)
     T[:3, 3] = -0.5 * (v.min(axis=0) + v.max(axis=0))
-    return Body.from_file(path, unit, T_body_mesh=T, name=name)
+    return Body.from_trimesh(mesh, unit, T_body_mesh=T, name=name or Path(path).stem, source=str(path))
 
 
 def unique_names(paths) -> list[str]:

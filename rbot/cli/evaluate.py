@@ -131,23 +131,19 @@ def run(args) -> int:
 
     from ..bench.dataset import VARIANTS, open_dataset
     from ..errors import InputError
-    from ..bench.protocol import MODELED, check_run_arguments, evaluate, sequences
+    from ..bench.protocol import MODELED, evaluate, sequences
     from ..bench.report import markdown_table
-    from ..safefile import check_output_dir
 
     ds = open_dataset(args.root, args.format)
     variants = args.variants
     if variants is None and ds.format == "rbot":
         variants = list(VARIANTS) + ([MODELED] if ds.poses_second is not None else [])
-    pairs = sequences(ds, args.objects, variants)
-    for o, v in pairs:
-        check_run_arguments(ds.n_frames_of(o, "d_occlusion" if v == MODELED else v), args.frame_step, args.max_frames)
+    pairs = sequences(ds, args.objects, variants)  # frame step, frame limit and report folder: evaluate() checks
     if args.mesh_unit is not None:
         from ..body import parse_unit
 
         parse_unit(args.mesh_unit)
     out = args.out or str(Path(args.root) / f"results-{args.preset}-step{args.frame_step}")
-    check_output_dir(out, what="report folder")
     from ..config import TRACK_DEFAULTS
 
     overrides = dict(TRACK_DEFAULTS) if args.track_defaults else {}
