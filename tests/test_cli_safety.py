@@ -96,6 +96,8 @@ def test_S5_track_output_checks(tmp_path, a_file, capsys):
     assert rc == 1 and "existing file" in err
     rc, err = run(capsys, *base, "--out", a_file / "o")
     assert rc == 1 and "is a file, not a folder" in err
+    rc, err = run(capsys, *base, "--out", frames)
+    assert rc == 1 and "is also an input" in err and (frames / "0.png").is_file()
     rc, err = run(capsys, *base, "--out", tmp_path / "o", "--overlay", tmp_path / "cam.json")
     assert rc == 1 and "also an input" in err
     rc, err = run(capsys, *base, "--out", tmp_path / "o", "--overlay", tmp_path / "x.txt")

@@ -60,11 +60,8 @@ def run(args) -> int:
     if args.source is not None and not Path(args.source).exists():
         raise InputError(f"no such video file or image folder: {args.source}")
     inputs = [args.source, args.camera, *args.mesh, *args.init_pose]
-    out = check_output_dir(args.out, inputs=inputs, what="--out folder")
+    out = check_output_dir(args.out, inputs=inputs, what="--out folder")  # refuses the input image folder too
     log_path = check_output_file(out / "poses.jsonl", inputs=inputs, what="pose log")
-    if args.source is not None and Path(args.source).is_dir() and out.exists() and \
-            Path(args.source).resolve() == out.resolve():
-        raise InputError(f"--out {out} is the input image folder; choose another folder")
     if args.overlay:
         overlay = check_output_file(args.overlay, inputs=inputs + [log_path], what="--overlay video")
         if overlay.suffix.lower() not in (".mp4", ".avi", ".mov", ".mkv"):
