@@ -422,6 +422,24 @@ def closest_view(orientations, R, t):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def score_pose(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, R, t,
+               fx, fy, cx, cy, n_lines, n_seg, h_f, D, var_min, min_cont):
+    """The final-pose evaluation of one body (no occlusion) in one call: closest view, lines at
+    scale 1 (build_lines) and their contour contrast. Returns (view, valid lines, contrast)."""
+    v = closest_view(orientations, R, t)
+    keep = np.ones(n_lines, dtype=np.bool_)
+    out_segf = np.empty((n_lines, n_seg))
+    out_k = np.empty(n_lines)
+    out_dr = np.empty(n_lines)
+    count = build_lines(frame, posterior_f, shift, nbins, centers[v, :n_lines], normals[v, :n_lines],
+                        d_f[v, :n_lines], d_b[v, :n_lines], R, t, fx, fy, cx, cy, 1, n_seg, h_f, D,
+                        var_min, min_cont, keep, np.empty(n_lines, np.int64), np.empty((n_lines, 2)),
+                        np.empty((n_lines, 2)), out_k, out_dr, np.empty(n_lines), np.empty(n_lines),
+                        np.empty((n_lines, D)), out_segf, np.empty((n_lines, 3)))
+    return v, count, contour_contrast(out_segf, out_k, out_dr, count)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
                      fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
                      sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid):

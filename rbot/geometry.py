@@ -4,6 +4,8 @@ Twists are 6-vectors ``(omega, v)``: rotation (rad) first, then translation (m).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import InputError
@@ -16,6 +18,8 @@ ROTATION_TOLERANCE = 1e-4
 #: Below this the rotation is used as given (round-off of rbot's own arithmetic).
 _EXACT = 1e-12
 _BOTTOM = np.array([0.0, 0.0, 0.0, 1.0])
+_EYE3 = np.eye(3)
+_EYE4 = np.eye(4)
 
 
 def skew(w: np.ndarray) -> np.ndarray:
@@ -82,10 +86,10 @@ def log_se3(T: np.ndarray) -> np.ndarray:
 
 def invert(T: np.ndarray) -> np.ndarray:
     """Inverse of a rigid 4x4 pose: T_b_a from T_a_b."""
-    Ti = np.eye(4)
-    R = T[:3, :3]
-    Ti[:3, :3] = R.T
-    Ti[:3, 3] = -R.T @ T[:3, 3]
+    Ti = _EYE4.copy()
+    Rt = T[:3, :3].T
+    Ti[:3, :3] = Rt
+    Ti[:3, 3] = -(Rt @ T[:3, 3])
     return Ti
 
 
@@ -130,7 +134,7 @@ def check_rotation(R, name: str = "rotation", tolerance: float = ROTATION_TOLERA
     error and the likely cause otherwise.
     """
     R = np.asarray(R, dtype=np.float64)
-    err = float(np.abs(R.T @ R - np.eye(3)).max())
+    err = float(np.abs(R.T @ R - _EYE3).max())
     if not np.isfinite(err) or err > tolerance:
         raise InputError(f"{name} is not orthonormal: max |R^T R - I| = {err:.2e} (rbot accepts up to "
                          f"{tolerance:.0e}); {_rotation_cause(R, err)}")
@@ -148,6 +152,8 @@ def check_pose(T, name: str = "T_camera_body") -> np.ndarray:
     ROTATION_TOLERANCE. A rotation within the tolerance (e.g. written as text with 6 decimals)
     is replaced by the nearest rotation.
     """
+    if type(T) is np.ndarray and T.dtype == np.float64 and T.shape == (4, 4) and _is_exact_pose(T):
+        return T.copy()  # the tracker's own poses: the full checks below would accept them unchanged
     if isinstance(T, (list, tuple)):
         try:
             T = np.array(T, dtype=np.float64)
@@ -172,6 +178,22 @@ def check_pose(T, name: str = "T_camera_body") -> np.ndarray:
         raise InputError(f"{name} must have bottom row (0, 0, 0, 1), got {arr[3].tolist()}{hint}")
     arr[:3, :3] = check_rotation(arr[:3, :3], f"{name} rotation")
     return arr
+
+
+def _is_exact_pose(T: np.ndarray) -> bool:
+    """True when T is finite, has the bottom row (0, 0, 0, 1) and a rotation with
+    max|R^T R - I| <= _EXACT and det > 0: what check_pose returns unchanged. Python floats, not
+    numpy calls: the tracker checks every pose it is given, and this is 10x cheaper."""
+    (a, b, c, x), (d, e, f, y), (g, h, i, z), bottom = T.tolist()
+    if bottom != [0.0, 0.0, 0.0, 1.0] or not all(math.isfinite(v) for v in (a, b, c, d, e, f, g, h, i, x, y, z)):
+        return False
+    cols = ((a, d, g), (b, e, h), (c, f, i))
+    for r in range(3):
+        for s in range(r, 3):
+            dot = cols[r][0] * cols[s][0] + cols[r][1] * cols[s][1] + cols[r][2] * cols[s][2]
+            if abs(dot - (1.0 if r == s else 0.0)) > _EXACT:
+                return False
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0
 
 
 def orthonormalize(R: np.ndarray) -> np.ndarray:

@@ -7,10 +7,12 @@ from .geometry import exp_se3, invert, log_se3
 
 
 class ConstantVelocity:
-    """Predicts T_{k+1} = T_k exp(gain * log(T_{k-1}^-1 T_k)) from the last two estimates.
+    """Predicts T_{k+1} = T_k exp(gain * q * log(T_{k-1}^-1 T_k)) from the last two estimates.
 
-    The velocity is a body-frame twist per frame; it is damped by `quality` in [0, 1] given with
-    each estimate (0 forgets it) and cleared by reset().
+    The velocity is a body-frame twist per frame; it is damped by `quality` q in [0, 1] given with
+    each estimate (0 forgets it) and cleared by reset(). With gain * q == 1 (a confident track and
+    the default gain) the prediction is the product T_k T_{k-1}^-1 T_k, computed without the
+    log/exp round trip (the same pose to round-off, a tenth of the cost).
     """
 
     def __init__(self, gain: float = 1.0):
@@ -19,20 +21,22 @@ class ConstantVelocity:
 
     def reset(self):
         self._last = None
-        self._twist = None
+        self._delta = None  # T_{k-1}^-1 T_k (4x4), None when the velocity is unknown
+        self._quality = 0.0
 
     @property
     def velocity(self) -> np.ndarray:
         """(6,) twist per frame (omega, v) in the body frame; zeros when unknown."""
-        return np.zeros(6) if self._twist is None else self._twist.copy()
+        return np.zeros(6) if self._delta is None else self._quality * log_se3(self._delta)
 
     def update(self, T_camera_body: np.ndarray, quality: float = 1.0):
         """Record the estimate of a new frame; quality 0 (lost) drops the velocity."""
         q = float(np.clip(quality, 0.0, 1.0))
         if self._last is not None and q > 0:
-            self._twist = q * log_se3(invert(self._last) @ T_camera_body)
+            self._delta = invert(self._last) @ T_camera_body
+            self._quality = q
         else:
-            self._twist = None
+            self._delta = None
         self._last = T_camera_body.copy() if q > 0 else None
 
     def replace_last(self, T_camera_body: np.ndarray):
@@ -43,6 +47,9 @@ class ConstantVelocity:
 
     def predict(self, T_camera_body: np.ndarray) -> np.ndarray:
         """Pose predicted for the next frame from the given current pose."""
-        if self._twist is None:
+        if self._delta is None:
             return T_camera_body.copy()
-        return T_camera_body @ exp_se3(self.gain * self._twist)
+        s = self.gain * self._quality
+        if s == 1.0:
+            return T_camera_body @ self._delta
+        return T_camera_body @ exp_se3(s * log_se3(self._delta))

@@ -24,6 +24,19 @@ def test_constant_velocity_prediction_is_exact():
         T = nxt
 
 
+def test_damped_prediction_is_the_fraction_of_the_twist():
+    """The confident path (T_k T_{k-1}^-1 T_k, no log/exp) and the damped one (exp of a fraction of
+    the twist) are the same motion model: quality 1 equals exp(log), quality 0.5 half the twist."""
+    xi = np.array([0.03, -0.02, 0.05, 0.01, -0.004, 0.02])
+    T0 = _pose([0.3, 0.2, 0.1], [0.0, 0.0, 0.7])
+    for q, gain in ((1.0, 1.0), (0.5, 1.0), (1.0, 0.5), (0.8, 1.25)):
+        m = ConstantVelocity(gain)
+        m.update(T0)
+        m.update(T0 @ exp_se3(xi), quality=q)
+        assert np.allclose(m.velocity, q * xi, atol=1e-12)
+        assert np.allclose(m.predict(T0), T0 @ exp_se3(gain * q * xi), atol=1e-12)
+
+
 def test_reset_and_damping_clear_the_velocity():
     V = exp_se3(np.array([0.0, 0.1, 0.0, 0.01, 0.0, 0.0]))
     m = ConstantVelocity()

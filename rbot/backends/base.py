@@ -10,7 +10,8 @@ A backend provides
         mean inside/outside contrast of the segment probabilities (lines built at the scored pose)
     update_colour_model(method, histograms, frame, T) -> bool
         sample fg/bg pixels along the contour normals at T and update the histograms
-and inherits iterations(), the correspondence iterations of one frame; a backend may replace it
+and inherits score() (view, valid lines and confidence at a final pose, from lines() and
+confidence(); the compiled backend computes it in one call) and iterations(), the correspondence iterations of one frame; a backend may replace it
 by a fused version when there is no occlusion and no timing (the compiled one does).
 """
 from __future__ import annotations
@@ -41,6 +42,14 @@ class Backend:
 
     def update_colour_model(self, method, histograms, frame, T) -> bool:
         raise NotImplementedError
+
+    def score(self, method, histograms, frame, T, occlusion=None):
+        """(view, number of valid lines, confidence) at pose T, lines at scale 1."""
+        view = method.templates.closest_view(T)
+        lines = self.lines(method, histograms, frame, T, 1, view, occlusion)
+        if lines is None:
+            return view, 0, 0.0
+        return view, len(lines), self.confidence(lines)
 
     def correspondence_iteration(self, method, histograms, frame, T, i, occlusion=None, timers=None):
         """Lines at the scale of iteration i, then its Newton steps; (T, n_steps)."""

@@ -24,7 +24,7 @@ class CompiledBackend(Backend):
     def lines(self, method, histograms, frame, T, scale, view=None, occlusion=None):
         if occlusion is None:
             if view is None:
-                view = method.templates.closest_view(T)
+                view = _kernels.closest_view(method.templates.orientations, T[:3, :3], T[:3, 3])
             keep = self._all_true(method.config.n_lines)
         else:
             proj, keep = valid_projection(method, T, scale, view, occlusion)
@@ -48,6 +48,16 @@ class CompiledBackend(Backend):
         return Lines(points_body=points[idx], center=c, normal=n, k=k, delta_r=dr, mean=mean, variance=var,
                      prob=prob, seg_f=segf, scale=scale)
 
+    def score(self, method, histograms, frame, T, occlusion=None):
+        if occlusion is not None:
+            return super().score(method, histograms, frame, T, occlusion)
+        cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
+        view, count, contrast = _kernels.score_pose(
+            frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
+            t.orientations, T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, cfg.n_segments,
+            method.h_f, cfg.distribution_length, method.var_min, cfg.min_continuous_distance)
+        return int(view), int(count), (float(min(max(contrast, 0.0), 1.0)) if count > 0 else 0.0)
+
     def newton_steps(self, method, lines, T, i):
         cfg, cam = method.config, method.intrinsics
         weight = method.line_weights(lines, i)
@@ -66,7 +76,7 @@ class CompiledBackend(Backend):
         first = h.initialized
         rate_f = cfg.learning_rate_f if first else 1.0
         rate_b = cfg.learning_rate_b if first else 1.0
-        view = t.closest_view(T)
+        view = _kernels.closest_view(t.orientations, T[:3, :3], T[:3, 3])
         M = cfg.n_lines
         size = h.n_bins**3
         if self._counts is None or len(self._counts[0]) != size:
