@@ -37,6 +37,9 @@ class TrackerConfig:
     recovery_max_hypotheses: bound on the hypotheses tried per lost frame (each costs ~3/7 of a frame).
     normalised_confidence: divide the confidence by the contrast the colour model itself allows
         (ColorHistograms.separability), so that image noise, which lowers both, does not read as loss.
+    reference_separability: with normalised_confidence, divide by the separability the colour model
+        had when it was initialised (reset or first frame) instead of its current one: the noise of the
+        camera still cancels, but a model that a wrong pose has contaminated no longer hides the loss.
     global_search: with recovery, when the local search has failed, search the whole image: regions
         whose colours the colour model calls foreground, and pose hypotheses there (rbot.recovery.GlobalSearch).
     global_hypotheses_per_frame: hypotheses the global search refines per lost frame (the search
@@ -70,6 +73,7 @@ class TrackerConfig:
     recovery: bool = False
     recovery_max_hypotheses: int = 12
     normalised_confidence: bool = False
+    reference_separability: bool = False
     global_search: bool = False
     global_hypotheses_per_frame: int = 12
 
@@ -166,5 +170,7 @@ PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}
 
 #: What `rbot track` adds to a preset by default: the best combination measured on rbot's sequences
 #: (docs/results.md, ablation): constant-velocity prediction, recovery of lost frames, the
-#: confidence normalised by the colour model's separability, 16 histogram bins per channel.
-TRACK_DEFAULTS = dict(motion_prediction=True, recovery=True, normalised_confidence=True, n_bins=16)
+#: confidence normalised by the separability the colour model had when it was initialised, 16
+#: histogram bins per channel.
+TRACK_DEFAULTS = dict(motion_prediction=True, recovery=True, normalised_confidence=True, n_bins=16,
+                      reference_separability=True)

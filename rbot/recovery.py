@@ -159,6 +159,11 @@ class Recovery:
         self.global_ = GlobalSearch()
         self._lost_run = 0
 
+    def reset(self) -> None:
+        """Forget the run of lost frames and the global search's place in its grid (Tracker.reset)."""
+        self._lost_run = 0
+        self.global_ = GlobalSearch()
+
     def note(self, lost: bool) -> None:
         self._lost_run = self._lost_run + 1 if lost else 0
 

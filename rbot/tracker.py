@@ -97,6 +97,7 @@ class Tracker:
         self.timers = StageTimers()  # tracker.profile = True fills TrackResult.timings_ms (benchmarks)
         self.occlusion = None  # callable(center (M, 2), Xc (M, 3)) -> keep mask, set by MultiTracker
         self._last_good = None
+        self._separability_ref = None  # the colour model's separability when it was initialised
         self._undistort = None
         if intrinsics.has_distortion:
             from .undistort import Undistorter
@@ -153,8 +154,12 @@ class Tracker:
         if T[2, 3] <= 0:
             return False
         if not self.histograms.initialized:
-            self.backend.update_colour_model(self.method, self.histograms, frame, T)
+            self._initialise_colour_model(frame, T)
         return self.histograms.initialized
+
+    def _initialise_colour_model(self, frame, T) -> None:
+        self.backend.update_colour_model(self.method, self.histograms, frame, T)
+        self._separability_ref = self.histograms.separability() if self.histograms.initialized else None
 
     def iterate(self, frame, T, iterations, fused: bool = True):
         """Correspondence iterations `iterations` (indices) from pose T: (T, Newton steps taken)."""
@@ -169,15 +174,13 @@ class Tracker:
         T = T.copy()
         R = T[:3, :3]
         T[:3, :3] = 1.5 * R - 0.5 * R @ R.T @ R
-        view = self.templates.closest_view(T)
-        lines = self.backend.lines(self.method, self.histograms, frame, T, 1, view, self.occlusion)
-        n_valid = 0 if lines is None else len(lines)
+        view, n_valid, confidence = self.backend.score(self.method, self.histograms, frame, T, self.occlusion)
         if n_valid < self.config.min_valid_lines:
             self.timers.toc("confidence", t0)
             return TrackResult(T_given, n_valid, 0.0, True, n_iter, view), None
-        confidence = self.backend.confidence(lines)
         if self.config.normalised_confidence:
-            confidence = min(1.0, confidence / max(self.histograms.separability(), 0.05))
+            ref = self._separability_ref if self.config.reference_separability else None
+            confidence = min(1.0, confidence / max(self.histograms.separability() if ref is None else ref, 0.05))
         self.timers.toc("confidence", t0)
         return TrackResult(T, n_valid, confidence, confidence < self.config.lost_threshold, n_iter, view), T
 
@@ -221,8 +224,12 @@ class Tracker:
         self.histograms.reset()
         self.motion.reset()
         self._last_good = None
+        self._separability_ref = None
+        forget = getattr(self.recovery, "reset", None)  # a strategy may keep state across lost frames
+        if forget is not None:
+            forget()
         if frame is not None and T[2, 3] > 0:
-            self.backend.update_colour_model(self.method, self.histograms, frame, T)
+            self._initialise_colour_model(frame, T)
             self._last_good = T
             if self.config.motion_prediction:
                 self.motion.update(T, 1.0)

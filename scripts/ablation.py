@@ -29,6 +29,10 @@ CONFIGS = {
     "+ normalised confidence, global search": dict(PR, normalised_confidence=True, global_search=True),
     "+ normalised confidence, 16 bins, global search": dict(PR, normalised_confidence=True, n_bins=16,
                                                             global_search=True),
+    "+ normalised confidence, 16 bins, reference separability": dict(PR, normalised_confidence=True, n_bins=16,
+                                                                     reference_separability=True),
+    "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(
+        PR, normalised_confidence=True, n_bins=16, reference_separability=True, lost_threshold=0.6),
 }
 
 
@@ -63,7 +67,7 @@ def main():
             print(name, "RBOT" if resets else "no-reset", out[resets], flush=True)
         a, b = out[True], out[False]
         rows.append(f"| {name} | {a['succ']:.1f} | {a['sym']:.1f} | {b['succ']:.1f} | {b['sym']:.1f} | {b['losses']} | "
-                    f"{b['recall']:.0f} of {b['n_wrong']} | {b['false']:.1f} | {a['med']:.2f} | {a['p95']:.2f} | "
+                    f"{b['recall']:.0f} % of {b['n_wrong']} | {b['false']:.1f} | {a['med']:.2f} | {a['p95']:.2f} | "
                     f"{b['lost_p95']:.1f} |")
     text = (f"Dataset {args.root}, variants {' '.join(args.variants)}, frame step {args.frame_step}; symmetry "
             f"{' '.join(args.symmetry)}; really wrong = silhouette IoU < {IOU_WRONG} (no-reset runs); time per "

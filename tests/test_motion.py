@@ -194,3 +194,27 @@ def test_normalised_confidence_stays_above_the_threshold_on_noisy_frames(scene):
         conf[name] = [tr.track(f, T).confidence for f in frames[1:]]
     assert min(conf["normalised"]) > TrackerConfig().lost_threshold
     assert np.mean(conf["normalised"]) > np.mean(conf["plain"]) + 0.1, conf
+
+
+@requires_render
+def test_reference_separability_keeps_a_contaminated_colour_model_lost(scene):
+    """issue 12: a track that has drifted 3 cm off and keeps updating the colour model there teaches
+    it the background as body; normalised by the model's current separability, the confidence of
+    the wrong pose climbs back above the lost threshold within ten frames (the loss hides itself);
+    normalised by the separability the model had when it was initialised, it stays far below."""
+    body, t, T, img = scene
+    T_wrong = T.copy()
+    T_wrong[0, 3] += 0.03
+    conf = {}
+    for ref in (False, True):
+        tr = Tracker(t, CAM, TrackerConfig(normalised_confidence=True, n_bins=16, reference_separability=ref))
+        tr.reset(img, T)
+        conf[ref] = []
+        for _ in range(10):
+            conf[ref].append(tr.evaluate(img, T_wrong, T_wrong, 0)[0].confidence)
+            tr.update_colour_model(img, T_wrong)
+    lost = TrackerConfig().lost_threshold
+    assert conf[False][-1] > lost, conf
+    assert max(conf[True]) < 0.6 * lost, conf
+    tr.reset()  # reset forgets the reference with the model
+    assert tr._separability_ref is None
