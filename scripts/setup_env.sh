@@ -45,7 +45,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! "$VENV/bin/python"
     mkdir -p "$wheels"
     "${PIP[@]}" download --no-deps -d "$wheels" pyrender==0.1.45 2>/dev/null
     "$VENV/bin/python" "$ROOT/scripts/repin_pyrender.py" "$wheels/pyrender-0.1.45-py3-none-any.whl" "$wheels/repinned" >/dev/null
-    "${PIP[@]}" install -e "$ROOT[render,dev]"
+    "${PIP[@]}" install -e "$ROOT[render,dev,cluster]"
     "${PIP[@]}" install --no-deps "$wheels/repinned/pyrender-0.1.45-py3-none-any.whl"
     "$VENV/bin/python" -m pip check
     echo "$want" > "$stamp"

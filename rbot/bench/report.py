@@ -58,6 +58,14 @@ def loss_table(results, iou_wrong: float = IOU_WRONG) -> str:
     return "\n".join(rows)
 
 
+def _nanmean(values) -> float:
+    """Mean of the finite values; NaN (without numpy's warning) when there is none (a score that
+    does not apply, e.g. the symmetry-aware success of an object without a symmetry axis)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
+
+
 def markdown_table(results: list[RunResult], key: str = "success_5", scale: float = 100.0, fmt: str = "{:.1f}") -> str:
     """Objects x variants table of `key` with per-variant means and the overall mean."""
     objects = sorted({r.object for r in results})
@@ -66,9 +74,9 @@ def markdown_table(results: list[RunResult], key: str = "success_5", scale: floa
     lines = ["| object | " + " | ".join(variants) + " | mean |", "|---" * (len(variants) + 2) + "|"]
     for o in objects:
         vals = [get.get((o, v), float("nan")) for v in variants]
-        lines.append(f"| {o} | " + " | ".join(fmt.format(x) for x in vals) + f" | {fmt.format(np.nanmean(vals))} |")
-    means = [np.nanmean([get.get((o, v), np.nan) for o in objects]) for v in variants]
-    lines.append("| **mean** | " + " | ".join(fmt.format(x) for x in means) + f" | **{fmt.format(np.nanmean(means))}** |")
+        lines.append(f"| {o} | " + " | ".join(fmt.format(x) for x in vals) + f" | {fmt.format(_nanmean(vals))} |")
+    means = [_nanmean([get.get((o, v), np.nan) for o in objects]) for v in variants]
+    lines.append("| **mean** | " + " | ".join(fmt.format(x) for x in means) + f" | **{fmt.format(_nanmean(means))}** |")
     return "\n".join(lines)
 
 

@@ -3,37 +3,54 @@ from __future__ import annotations
 
 from pathlib import Path
 
-def make_tracker_factory(preset: str, progress: bool = False, mesh_unit=None, template_config=None, **overrides):
-    """factory(dataset, object, variant) -> tracker for rbot.bench.protocol (templates cached on disk);
-    mesh_unit: unit of the dataset's meshes (default: the format's, millimetres); overrides are
-    TrackerConfig fields (e.g. motion_prediction=True)."""
-    from ..body import Body
-    from ..bench.protocol import MODELED, StaticTracker
-    from ..templates import TemplateConfig, cached_templates
-    from ..config import PRESETS
-    from ..multi import MultiTracker
-    from ..tracker import Tracker
+class TrackerFactory:
+    """factory(dataset, object, variant) -> tracker for rbot.bench.protocol (templates cached on disk
+    and, per process, in memory). A plain object, so that it can be sent to worker processes and
+    Dask workers (rbot evaluate --workers / --scheduler)."""
 
-    cache = {}
-    tcfg = template_config or TemplateConfig()
-    cfg = PRESETS[preset](**overrides) if preset != "static" else None  # validated before any work
+    def __init__(self, preset: str, progress: bool = False, mesh_unit=None, template_config=None, **overrides):
+        from ..config import PRESETS
+        from ..templates import TemplateConfig
 
-    def templates_of(ds, path, name):
-        if path not in cache:
-            b = Body.from_file(path, mesh_unit if mesh_unit is not None else ds.mesh_unit, name=name)
-            cache[path] = (b, cached_templates(b, tcfg, progress=progress))
-        return cache[path]
+        self.preset, self.progress, self.mesh_unit = preset, progress, mesh_unit
+        self.template_config = template_config or TemplateConfig()
+        self.config = PRESETS[preset](**overrides) if preset != "static" else None  # validated before any work
+        self._cache = {}
 
-    def factory(ds, obj, variant):
-        if preset == "static":
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k != "_cache"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, _cache={})
+
+    def templates_of(self, ds, path, name):
+        from ..body import Body
+        from ..templates import cached_templates
+
+        if path not in self._cache:
+            b = Body.from_file(path, self.mesh_unit if self.mesh_unit is not None else ds.mesh_unit, name=name)
+            self._cache[path] = (b, cached_templates(b, self.template_config, progress=self.progress))
+        return self._cache[path]
+
+    def __call__(self, ds, obj, variant):
+        from ..bench.protocol import MODELED, StaticTracker
+        from ..multi import MultiTracker
+        from ..tracker import Tracker
+
+        if self.preset == "static":
             return StaticTracker()
-        body, t = templates_of(ds, ds.mesh_path(obj), obj)
+        body, t = self.templates_of(ds, ds.mesh_path(obj), obj)
         if variant == MODELED:
-            body2, t2 = templates_of(ds, ds.occluder_mesh_path(), "occluder")
-            return MultiTracker([body, body2], [t, t2], ds.camera_of(obj, "d_occlusion"), cfg)
-        return Tracker(t, ds.camera_of(obj, variant), cfg)
+            body2, t2 = self.templates_of(ds, ds.occluder_mesh_path(), "occluder")
+            return MultiTracker([body, body2], [t, t2], ds.camera_of(obj, "d_occlusion"), self.config)
+        return Tracker(t, ds.camera_of(obj, variant), self.config)
 
-    return factory
+
+def make_tracker_factory(preset: str, progress: bool = False, mesh_unit=None, template_config=None, **overrides):
+    """TrackerFactory: factory(dataset, object, variant) -> tracker; mesh_unit: unit of the dataset's
+    meshes (default: the format's, millimetres); overrides are TrackerConfig fields (e.g.
+    motion_prediction=True)."""
+    return TrackerFactory(preset, progress, mesh_unit, template_config, **overrides)
 
 
 def add_parser(sub):
@@ -66,6 +83,11 @@ def add_parser(sub):
                         "symmetry-aware success beside the RBOT rule (repeatable)")
     p.add_argument("--no-scores", action="store_true",
                    help="skip ADD / ADD-S, symmetry-aware success and silhouette IoU (loss detection) per frame")
+    p.add_argument("--workers", type=int, default=1,
+                   help="run the sequences in N processes on this machine (results identical to serial)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the sequences on a Dask distributed cluster, e.g. tcp://10.0.0.5:8786 (the dataset "
+                        "and the template cache must be readable at the same paths on every worker)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
 
@@ -112,18 +134,23 @@ def parse_symmetry(items) -> dict:
     return out
 
 
+class ScorerFactory:
+    """make_scorer(dataset, object) -> rbot.bench.metrics.Scorer for the evaluation (picklable)."""
+
+    def __init__(self, mesh_unit=None, symmetry=None):
+        self.mesh_unit, self.symmetry = mesh_unit, dict(symmetry or {})
+
+    def __call__(self, ds, obj):
+        from ..bench.metrics import Scorer
+        from ..body import Body
+
+        b = Body.from_file(ds.mesh_path(obj), self.mesh_unit if self.mesh_unit is not None else ds.mesh_unit, name=obj)
+        return Scorer(b.vertices, b.faces, b.diameter, self.symmetry.get(obj))
+
+
 def make_scorer_factory(mesh_unit=None, symmetry=None):
-    """make_scorer(dataset, object) -> rbot.bench.metrics.Scorer for the evaluation."""
-    from ..bench.metrics import Scorer
-    from ..body import Body
-
-    symmetry = symmetry or {}
-
-    def make(ds, obj):
-        b = Body.from_file(ds.mesh_path(obj), mesh_unit if mesh_unit is not None else ds.mesh_unit, name=obj)
-        return Scorer(b.vertices, b.faces, b.diameter, symmetry.get(obj))
-
-    return make
+    """ScorerFactory: make_scorer(dataset, object) -> rbot.bench.metrics.Scorer."""
+    return ScorerFactory(mesh_unit, symmetry)
 
 
 def run(args) -> int:
@@ -134,6 +161,9 @@ def run(args) -> int:
     from ..bench.protocol import MODELED, evaluate, sequences
     from ..bench.report import markdown_table
 
+    from ..bench.parallel import check_execution
+
+    check_execution(args.workers, args.scheduler)
     ds = open_dataset(args.root, args.format)
     variants = args.variants
     if variants is None and ds.format == "rbot":
@@ -164,7 +194,7 @@ def run(args) -> int:
     scorer = None if args.no_scores else make_scorer_factory(args.mesh_unit, symmetry)
     res = evaluate(factory, ds, sorted({o for o, _ in pairs}), variants, args.frame_step, out_dir=out,
                    progress=not args.quiet, label=label, resets=not args.no_resets, max_frames=args.max_frames,
-                   make_scorer=scorer)
+                   make_scorer=scorer, workers=args.workers, scheduler=args.scheduler)
     print(markdown_table(res))
     if args.strips and args.preset != "static":
         write_strips(res, ds, out, factory)
