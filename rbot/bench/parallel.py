@@ -59,18 +59,19 @@ def check_execution(workers: int = 1, scheduler: str | None = None) -> None:
 
 
 def run_tasks(tasks: list, workers: int = 1, scheduler: str | None = None,
-              on_done: Callable[[Any], None] | None = None) -> list:
-    """RunResults of `tasks`, in their order. on_done(result) is called as each run finishes
-    (progress bars); an exception in a run is raised here once the others have been stopped."""
+              on_done: Callable[[int, Any], None] | None = None) -> list:
+    """RunResults of `tasks`, in their order. on_done(index, result) is called as each run finishes
+    (progress bars, resumable studies); an exception in a run is raised here once the others have
+    been stopped."""
     check_execution(workers, scheduler)
     if scheduler is not None:
         return _on_dask(tasks, scheduler, on_done)
     if workers == 1 or len(tasks) <= 1:
         out = []
-        for t in tasks:
+        for i, t in enumerate(tasks):
             out.append(run_task(t))
             if on_done is not None:
-                on_done(out[-1])
+                on_done(i, out[-1])
         return out
     _check_picklable(tasks[0])
     return _on_processes(tasks, min(workers, len(tasks)), on_done)
@@ -94,6 +95,7 @@ def _on_processes(tasks, workers, on_done):
     # spawn, not fork: a forked child would inherit numba's and OpenCV's thread pools mid-state
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(run_task, t) for t in tasks]
+        index = {f: i for i, f in enumerate(futures)}
         pending = set(futures)
         while pending:
             done, pending = wait(pending, return_when=FIRST_EXCEPTION)
@@ -103,7 +105,7 @@ def _on_processes(tasks, workers, on_done):
                         p.cancel()
                     raise f.exception()
                 if on_done is not None:
-                    on_done(f.result())
+                    on_done(index[f], f.result())
         return [f.result() for f in futures]
 
 
@@ -117,13 +119,14 @@ def _on_dask(tasks, scheduler, on_done):
                          "`dask scheduler` and workers with `dask worker ADDRESS`, or run without --scheduler") from None
     try:
         futures = [client.submit(run_task, t, pure=False) for t in tasks]
+        index = {f.key: i for i, f in enumerate(futures)}
         for f in as_completed(futures):
             if f.status == "error":
                 for p in futures:
                     p.cancel()
                 f.result()  # raises the run's exception here
             if on_done is not None:
-                on_done(f.result())
+                on_done(index[f.key], f.result())
         return [f.result() for f in futures]
     finally:
         client.close()

@@ -240,7 +240,7 @@ def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 
         results = _serial(tasks, ds, bar)
     else:
         results = run_tasks(tasks, workers, scheduler,
-                            on_done=None if bar is None else (lambda r: bar.update(r.n_frames)))
+                            on_done=None if bar is None else (lambda i, r: bar.update(r.n_frames)))
     if bar is not None:
         bar.close()
     if out_dir is not None:

@@ -1,4 +1,4 @@
-"""The `rbot` command line: one module per command (precompute, track, evaluate, render-sequence and demo)."""
+"""The `rbot` command line: one module per command (precompute, track, evaluate, study, render-sequence and demo)."""
 from __future__ import annotations
 
 import argparse
@@ -6,7 +6,7 @@ import sys
 
 from .. import __version__
 from ..errors import RbotError
-from . import evaluate, precompute, sequences, track
+from . import evaluate, precompute, sequences, study, track
 from .common import BUNDLED, centred_body, unique_names  # noqa: F401
 from .evaluate import make_tracker_factory  # noqa: F401
 
@@ -22,6 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_parser(sub)
     sequences.add_demo_parser(sub)
     track.add_parser(sub)
+    study.add_parser(sub)
     return parser
 
 
