@@ -423,16 +423,16 @@ def closest_view(orientations, R, t):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def score_pose(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, R, t,
-               fx, fy, cx, cy, n_lines, n_seg, h_f, D, var_min, min_cont):
+               fx, fy, cx, cy, n_lines, n_seg, h_f, D, var_min, min_cont, scale=1):
     """The final-pose evaluation of one body (no occlusion) in one call: closest view, lines at
-    scale 1 (build_lines) and their contour contrast. Returns (view, valid lines, contrast)."""
+    `scale` (build_lines) and their contour contrast. Returns (view, valid lines, contrast)."""
     v = closest_view(orientations, R, t)
     keep = np.ones(n_lines, dtype=np.bool_)
     out_segf = np.empty((n_lines, n_seg))
     out_k = np.empty(n_lines)
     out_dr = np.empty(n_lines)
     count = build_lines(frame, posterior_f, shift, nbins, centers[v, :n_lines], normals[v, :n_lines],
-                        d_f[v, :n_lines], d_b[v, :n_lines], R, t, fx, fy, cx, cy, 1, n_seg, h_f, D,
+                        d_f[v, :n_lines], d_b[v, :n_lines], R, t, fx, fy, cx, cy, scale, n_seg, h_f, D,
                         var_min, min_cont, keep, np.empty(n_lines, np.int64), np.empty((n_lines, 2)),
                         np.empty((n_lines, 2)), out_k, out_dr, np.empty(n_lines), np.empty(n_lines),
                         np.empty((n_lines, D)), out_segf, np.empty((n_lines, 3)))
@@ -440,11 +440,23 @@ def score_pose(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, ori
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def score_poses(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, Ts,
+                fx, fy, cx, cy, n_lines, n_seg, h_f, D, var_min, min_cont, scale, out_contrast, out_count):
+    """score_pose for each of the (K, 4, 4) poses Ts (hypotheses of a pose search), lines at `scale`."""
+    for k in range(Ts.shape[0]):
+        R = Ts[k, :3, :3].copy()
+        t = Ts[k, :3, 3].copy()
+        _, out_count[k], out_contrast[k] = score_pose(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b,
+                                                      orientations, R, t, fx, fy, cx, cy, n_lines, n_seg, h_f, D,
+                                                      var_min, min_cont, scale)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
                      fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
-                     sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid):
-    """All correspondence iterations of one frame for one body (no occlusion): closest view,
-    lines and distributions (build_lines), Newton steps (newton_updates). Returns (T, steps)."""
+                     sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first=0):
+    """Correspondence iterations first..n_corr-1 of one frame for one body (no occlusion): closest
+    view, lines and distributions (build_lines), Newton steps (newton_updates). Returns (T, steps)."""
     keep = np.ones(n_lines, dtype=np.bool_)
     out_idx = np.empty(n_lines, np.int64)
     out_c = np.empty((n_lines, 2))
@@ -458,7 +470,7 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
     out_xc = np.empty((n_lines, 3))
     weight = np.empty(n_lines)
     steps = 0
-    for i in range(n_corr):
+    for i in range(first, n_corr):
         scale = scales[i] if i < scales.shape[0] else scales[scales.shape[0] - 1]
         R = T[:3, :3].copy()
         t = T[:3, 3].copy()

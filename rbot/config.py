@@ -42,8 +42,8 @@ class TrackerConfig:
         camera still cancels, but a model that a wrong pose has contaminated no longer hides the loss.
     global_search: with recovery, when the local search has failed, search the whole image: regions
         whose colours the colour model calls foreground, and pose hypotheses there (rbot.recovery.GlobalSearch).
-    global_hypotheses_per_frame: hypotheses the global search refines per lost frame (the search
-        continues over the following frames when it needs more).
+    global_min_confidence: the confidence a global-search candidate needs to be tried on the next
+        frame (found when that frame is not lost).
     """
 
     n_lines: int = 200
@@ -75,7 +75,7 @@ class TrackerConfig:
     normalised_confidence: bool = False
     reference_separability: bool = False
     global_search: bool = False
-    global_hypotheses_per_frame: int = 12
+    global_min_confidence: float = 0.85
 
     def __post_init__(self):
         def need(cond, msg):
@@ -131,7 +131,7 @@ class TrackerConfig:
         need(0.0 <= self.prediction_gain <= 2.0, "prediction_gain must be in [0, 2]")
         need(isinstance(self.recovery_max_hypotheses, (int, np.integer)) and self.recovery_max_hypotheses >= 1,
              "recovery_max_hypotheses must be an integer >= 1")
-        need(1 <= self.global_hypotheses_per_frame <= 1000, "global_hypotheses_per_frame must be in 1..1000")
+        need(0.0 <= self.global_min_confidence <= 1.0, "global_min_confidence must be in [0, 1]")
 
     @property
     def n_segments(self) -> int:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from .geometry import exp_so3
-from .viewsphere import look_at_rotation, view_directions
 
 
 def local_hypotheses(T_good, config, intrinsics) -> list:
@@ -63,7 +62,7 @@ def refine_best(tracker, frame, T_given, result, hypotheses, floor: float):
     coarse = range(min(3, cfg.n_corr_iterations))
     best_T, best_conf = None, floor
     for T_h in hypotheses:
-        T, _ = tracker.iterate(frame, T_h, coarse, fused=False)
+        T, _ = tracker.iterate(frame, T_h, coarse)
         r, _ = tracker.evaluate(frame, T_given, T, 0)
         if r.confidence > best_conf and r.n_valid_lines >= cfg.min_valid_lines:
             best_T, best_conf = T, r.confidence
@@ -76,78 +75,81 @@ def refine_best(tracker, frame, T_given, result, hypotheses, floor: float):
     return r, p
 
 
-def colour_candidates(histograms, frame, max_candidates: int = 3, step: int = 4, threshold: float = 0.6,
-                      min_area_px: float = 64.0) -> list:
-    """Image regions whose colours the colour model calls foreground: [(u, v, size_px), ...], the
-    largest first. The posterior p_f is looked up on every `step`-th pixel, thresholded, opened
-    (3x3) and split into connected components; u, v (px) is a component's centroid and size_px the
-    square root of its area (px), both in full-image pixels."""
+def colour_regions(histograms, frame, max_regions: int = 3, step: int = 4, threshold: float = 0.6,
+                   min_area_px: float = 64.0) -> list:
+    """Image regions whose colours the colour model calls foreground: [(u, v, size_px, box), ...],
+    the largest first. The posterior p_f is looked up on every `step`-th pixel, thresholded, opened
+    (3x3) and split into connected components; u, v (px) is a component's centroid, size_px the
+    square root of its area and box its bounding box (x, y, w, h), all in full-image pixels."""
     import cv2
 
     small = np.ascontiguousarray(frame[step // 2::step, step // 2::step])
     pf = histograms.posterior_f[histograms.bin_index(small)]
     mask = cv2.morphologyEx((pf > threshold).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    comps = [(stats[k, cv2.CC_STAT_AREA], centroids[k]) for k in range(1, n)]
-    comps = [c for c in comps if c[0] * step * step >= min_area_px]
-    comps.sort(key=lambda c: -c[0])
-    return [(float(c[1][0] * step + step // 2), float(c[1][1] * step + step // 2), float(np.sqrt(c[0]) * step))
-            for c in comps[:max_candidates]]
+    comps = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] * step * step >= min_area_px]
+    comps.sort(key=lambda k: -stats[k, cv2.CC_STAT_AREA])
+    out = []
+    for k in comps[:max_regions]:
+        x, y, w, h = (float(stats[k, c]) * step for c in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
+                                                             cv2.CC_STAT_HEIGHT))
+        out.append((float(centroids[k][0] * step + step // 2), float(centroids[k][1] * step + step // 2),
+                    float(np.sqrt(stats[k, cv2.CC_STAT_AREA]) * step), (x, y, w, h)))
+    return out
+
+
+def colour_candidates(histograms, frame, max_candidates: int = 3, step: int = 4, threshold: float = 0.6,
+                      min_area_px: float = 64.0) -> list:
+    """colour_regions without the boxes: [(u, v, size_px), ...], the largest first."""
+    return [r[:3] for r in colour_regions(histograms, frame, max_candidates, step, threshold, min_area_px)]
+
+
+def grown(box, factor: float) -> tuple:
+    x, y, w, h = box
+    return (x - 0.5 * (factor - 1) * w, y - 0.5 * (factor - 1) * h, factor * w, factor * h)
 
 
 class GlobalSearch:
-    """Re-detection anywhere in the image. On each lost frame: candidate regions from the colour
-    model (colour_candidates); at each, the depth of the last good pose (a region's size in the
-    colour mask measured the body's size too poorly to give depth), and rotations: the last good one first, then the 12 directions of
-    an icosahedron x 4 in-plane rotations, taken in turn over the following lost frames; each
-    hypothesis gets the coarse correspondence iterations, the most confident is finished with the
-    fine ones. A pose that is no longer lost is returned still flagged lost: the track counts as
-    found only when the next frame, tracked from it, is not lost (confirmation over two frames)."""
+    """Re-detection anywhere in the image. On each lost frame, one of the regions the colour model
+    calls foreground (colour_regions, the largest first, in turn over the following lost frames),
+    its bounding box grown by 20 %, and a pose search in it (rbot.pose_search.PoseSearch: a grid of
+    336 rotations and the last good one, depth from the box, cheap scoring, the best refined). A
+    candidate at least config.global_min_confidence confident is returned still flagged lost: the
+    track counts as found only when the next frame, tracked from it, is not lost (confirmation over
+    two frames)."""
 
     def __init__(self):
-        self._grid = None
-        self._cursor = 0
-
-    def _rotations(self):
-        if self._grid is None:
-            rots = []
-            for p in view_directions(0):
-                R_cb = look_at_rotation(p).T
-                for a in (0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi):
-                    rots.append(exp_so3(np.array([0.0, 0.0, a])) @ R_cb)
-            self._grid = rots
-        return self._grid
-
-    def hypotheses(self, tracker, frame, budget: int) -> list:
-        T_good = tracker.last_good_pose
-        cam = tracker.intrinsics
-        cands = colour_candidates(tracker.histograms, frame)
-        if not cands or T_good is None:
-            return []
-        z = T_good[2, 3]  # the depth of the last good pose: the coarse iterations correct it
-        grid = self._rotations()
-        out = []
-        per_candidate = max(1, budget // len(cands))
-        for k, (cu, cv, size) in enumerate(cands):
-            ray = np.array([(cu - cam.cx) / cam.fx, (cv - cam.cy) / cam.fy, 1.0])
-            rots = [T_good[:3, :3]] + [grid[(self._cursor + j) % len(grid)] for j in range(per_candidate - 1)]
-            for j, R in enumerate(rots):
-                T = np.eye(4)
-                T[:3, :3] = R
-                T[:3, 3] = z * (1.0, 0.85, 1.2)[j % 3] * ray  # depths around the last good one, in turn
-                out.append(T)
-        self._cursor = (self._cursor + per_candidate - 1) % len(grid)
-        return out[:budget]
+        self._search = None
+        self._turn = 0
 
     def search(self, tracker, frame, T_given, result, T_final):
-        found = refine_best(tracker, frame, T_given, result,
-                            self.hypotheses(tracker, frame, tracker.config.global_hypotheses_per_frame), floor=-1.0)
-        if found is None:
+        from .pose_search import PoseSearch, hypotheses_in_box
+        from .tracker import TrackResult
+
+        if self._search is None or self._search.tracker is not tracker:
+            self._search = PoseSearch(tracker)
+        regions = colour_regions(tracker.histograms, frame)
+        if not regions:
             return result, T_final
-        r, _ = found
-        r.lost = True  # a candidate: found only if the next frame confirms it
-        r.recovered = True
-        return r, None
+        box = grown(regions[self._turn % len(regions)][3], 1.2)
+        self._turn += 1
+        T_good = tracker.last_good_pose
+        hint = None if T_good is None else T_good[2, 3]
+        Ts = self._search.hypotheses(box, hint)
+        if T_good is not None:  # the last good rotation first: a body that comes back as it left
+            R = T_good[:3, :3][None]
+            Ts = np.concatenate([hypotheses_in_box(tracker.templates, R, box, tracker.intrinsics, depth_hint=hint), Ts])
+        if T_good is not None:  # a body does not come back at 3x or a third of the distance it left at
+            z = Ts[:, 2, 3]
+            Ts = Ts[(z > 0.5 * T_good[2, 3]) & (z < 2.0 * T_good[2, 3])]
+            if not len(Ts):
+                return result, T_final
+        cands = self._search.search(frame, box, Ts, n_candidates=2)
+        if not cands or cands[0].confidence < tracker.config.global_min_confidence:
+            return result, T_final
+        c = cands[0]
+        return TrackResult(c.T_camera_body, c.n_valid_lines, c.confidence, True, result.n_iterations,
+                           recovered=True), None
 
 
 class Recovery:
@@ -160,7 +162,7 @@ class Recovery:
         self._lost_run = 0
 
     def reset(self) -> None:
-        """Forget the run of lost frames and the global search's place in its grid (Tracker.reset)."""
+        """Forget the run of lost frames and the global search's place among the regions (Tracker.reset)."""
         self._lost_run = 0
         self.global_ = GlobalSearch()
 

@@ -11,7 +11,8 @@ A backend provides
     update_colour_model(method, histograms, frame, T) -> bool
         sample fg/bg pixels along the contour normals at T and update the histograms
 and inherits score() (view, valid lines and confidence at a final pose, from lines() and
-confidence(); the compiled backend computes it in one call) and iterations(), the correspondence iterations of one frame; a backend may replace it
+confidence(); the compiled backend computes it in one call), score_many() (the same for many
+hypotheses of a pose search) and iterations(), the correspondence iterations of one frame; a backend may replace it
 by a fused version when there is no occlusion and no timing (the compiled one does).
 """
 from __future__ import annotations
@@ -43,13 +44,20 @@ class Backend:
     def update_colour_model(self, method, histograms, frame, T) -> bool:
         raise NotImplementedError
 
-    def score(self, method, histograms, frame, T, occlusion=None):
-        """(view, number of valid lines, confidence) at pose T, lines at scale 1."""
+    def score(self, method, histograms, frame, T, occlusion=None, scale=1):
+        """(view, number of valid lines, confidence) at pose T, lines at `scale` (1: the final pose)."""
         view = method.templates.closest_view(T)
-        lines = self.lines(method, histograms, frame, T, 1, view, occlusion)
+        lines = self.lines(method, histograms, frame, T, scale, view, occlusion)
         if lines is None:
             return view, 0, 0.0
         return view, len(lines), self.confidence(lines)
+
+    def score_many(self, method, histograms, frame, Ts, scale):
+        """(contrast (K,), valid lines (K,)) of the (K, 4, 4) poses Ts, lines at `scale` (a pose search)."""
+        import numpy as np
+
+        out = [self.score(method, histograms, frame, T, None, scale)[1:] for T in Ts]
+        return np.array([c for _, c in out], dtype=np.float64), np.array([n for n, _ in out], dtype=np.int64)
 
     def correspondence_iteration(self, method, histograms, frame, T, i, occlusion=None, timers=None):
         """Lines at the scale of iteration i, then its Newton steps; (T, n_steps)."""

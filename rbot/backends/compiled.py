@@ -48,15 +48,25 @@ class CompiledBackend(Backend):
         return Lines(points_body=points[idx], center=c, normal=n, k=k, delta_r=dr, mean=mean, variance=var,
                      prob=prob, seg_f=segf, scale=scale)
 
-    def score(self, method, histograms, frame, T, occlusion=None):
+    def score(self, method, histograms, frame, T, occlusion=None, scale=1):
         if occlusion is not None:
-            return super().score(method, histograms, frame, T, occlusion)
+            return super().score(method, histograms, frame, T, occlusion, scale)
         cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
         view, count, contrast = _kernels.score_pose(
             frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
             t.orientations, T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, cfg.n_segments,
-            method.h_f, cfg.distribution_length, method.var_min, cfg.min_continuous_distance)
+            method.h_f, cfg.distribution_length, method.var_min, cfg.min_continuous_distance, scale)
         return int(view), int(count), (float(min(max(contrast, 0.0), 1.0)) if count > 0 else 0.0)
+
+    def score_many(self, method, histograms, frame, Ts, scale):
+        cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
+        contrast, count = np.zeros(len(Ts)), np.zeros(len(Ts), np.int64)
+        _kernels.score_poses(
+            frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
+            t.orientations, np.ascontiguousarray(Ts, dtype=np.float64), cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines,
+            cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min, cfg.min_continuous_distance, scale,
+            contrast, count)
+        return np.where(count > 0, np.clip(contrast, 0.0, 1.0), 0.0), count
 
     def newton_steps(self, method, lines, T, i):
         cfg, cam = method.config, method.intrinsics
@@ -100,9 +110,9 @@ class CompiledBackend(Backend):
         return bool(ok)
 
     def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
-        """One fused compiled call for iterations 0..n-1 when there is no occlusion and no timing."""
+        """One fused compiled call for a contiguous range of iterations when there is no occlusion and no timing."""
         if (not fused or occlusion is not None or (timers is not None and timers.enabled)
-                or not isinstance(iterations, range) or iterations.start != 0 or iterations.step != 1):
+                or not isinstance(iterations, range) or iterations.step != 1 or iterations.start < 0):
             return super().iterations(method, histograms, frame, T, iterations, occlusion, timers)
         cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
         T, n = _kernels.track_iterations(
@@ -110,5 +120,5 @@ class CompiledBackend(Backend):
             t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, method.scales,
             iterations.stop, cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min,
             cfg.min_continuous_distance, method.sds, cfg.n_update_iterations, cfg.n_global_iterations,
-            cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines)
+            cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines, iterations.start)
         return T, int(n)
