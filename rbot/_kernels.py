@@ -421,13 +421,33 @@ def closest_view(orientations, R, t):
     return arg
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _covered(depth, step, radius, cu, cv, z):
+    """rbot.occlusion.OcclusionMap for one line: is its centre or a cross point nearer-covered?"""
+    h, w = depth.shape
+    for o in range(5):
+        du = radius if o == 1 else (-radius if o == 2 else 0.0)
+        dv = radius if o == 3 else (-radius if o == 4 else 0.0)
+        j = np.floor((cu + du + 0.5) / step)
+        i = np.floor((cv + dv + 0.5) / step)
+        if j >= 0 and j < w and i >= 0 and i < h and depth[np.int64(i), np.int64(j)] < z:
+            return True
+    return False
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def score_pose(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, R, t,
-               fx, fy, cx, cy, n_lines, n_seg, h_f, D, var_min, min_cont, scale=1):
-    """The final-pose evaluation of one body (no occlusion) in one call: closest view, lines at
-    `scale` (build_lines) and their contour contrast. Returns (view, valid lines, contrast)."""
+               fx, fy, cx, cy, n_lines, n_seg, h_f, D, var_min, min_cont, scale=1,
+               occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0):
+    """The final-pose evaluation of one body in one call: closest view, lines at `scale`
+    (build_lines, without the lines another body covers in occ_depth) and their contour contrast.
+    Returns (view, valid lines, contrast)."""
     v = closest_view(orientations, R, t)
     keep = np.ones(n_lines, dtype=np.bool_)
+    if occ_depth.shape[0] > 0:
+        for m in range(n_lines):
+            ok, x, y, z, _, _ = _point_in_camera(centers[v], normals[v], m, R, t)
+            keep[m] = not (ok and _covered(occ_depth, occ_step, occ_radius, fx * x / z + cx, fy * y / z + cy, z))
     out_segf = np.empty((n_lines, n_seg))
     out_k = np.empty(n_lines)
     out_dr = np.empty(n_lines)
@@ -452,12 +472,62 @@ def score_poses(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, or
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def rasterise_depth(vertices, faces, R, t, fx, fy, cx, cy, step, out):
+    """rbot.occlusion.rasterise_depth_numpy, compiled: the same cells, tests and depths."""
+    n = vertices.shape[0]
+    u = np.empty(n)
+    v = np.empty(n)
+    z = np.empty(n)
+    for k in range(n):
+        x = R[0, 0] * vertices[k, 0] + R[0, 1] * vertices[k, 1] + R[0, 2] * vertices[k, 2] + t[0]
+        y = R[1, 0] * vertices[k, 0] + R[1, 1] * vertices[k, 1] + R[1, 2] * vertices[k, 2] + t[1]
+        zz = R[2, 0] * vertices[k, 0] + R[2, 1] * vertices[k, 1] + R[2, 2] * vertices[k, 2] + t[2]
+        zs = zz if zz > 1e-3 else 1.0
+        u[k] = fx * x / zs + cx
+        v[k] = fy * y / zs + cy
+        z[k] = zz
+    h, w = out.shape
+    off = (step - 1) / 2.0
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        if not (z[a] > 1e-3 and z[b] > 1e-3 and z[c] > 1e-3):
+            continue
+        u0, u1, u2, v0, v1, v2 = u[a], u[b], u[c], v[a], v[b], v[c]
+        area = (u1 - u0) * (v2 - v0) - (v1 - v0) * (u2 - u0)
+        if area == 0.0:
+            continue
+        j0 = max(np.int64(np.ceil((min(u0, u1, u2) - off) / step)), 0)
+        j1 = min(np.int64(np.floor((max(u0, u1, u2) - off) / step)), w - 1)
+        i0 = max(np.int64(np.ceil((min(v0, v1, v2) - off) / step)), 0)
+        i1 = min(np.int64(np.floor((max(v0, v1, v2) - off) / step)), h - 1)
+        for i in range(i0, i1 + 1):
+            pv = i * step + off
+            for j in range(j0, j1 + 1):
+                pu = j * step + off
+                e0 = (u2 - u1) * (pv - v1) - (v2 - v1) * (pu - u1)
+                e1 = (u0 - u2) * (pv - v2) - (v0 - v2) * (pu - u2)
+                e2 = (u1 - u0) * (pv - v0) - (v1 - v0) * (pu - u0)
+                if area > 0:
+                    inside = e0 >= 0 and e1 >= 0 and e2 >= 0
+                else:
+                    inside = e0 <= 0 and e1 <= 0 and e2 <= 0
+                if inside:
+                    d = area / (e0 / z[a] + e1 / z[b] + e2 / z[c])
+                    if d < out[i, j]:
+                        out[i, j] = d
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
                      fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
-                     sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first=0):
-    """Correspondence iterations first..n_corr-1 of one frame for one body (no occlusion): closest
-    view, lines and distributions (build_lines), Newton steps (newton_updates). Returns (T, steps)."""
+                     sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first=0,
+                     occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0):
+    """Correspondence iterations first..n_corr-1 of one frame for one body: closest view, lines and
+    distributions (build_lines), Newton steps (newton_updates). With a depth image of the other
+    bodies (occ_depth, rbot.occlusion), lines they cover are dropped in every iteration.
+    Returns (T, steps)."""
     keep = np.ones(n_lines, dtype=np.bool_)
+    occluded = occ_depth.shape[0] > 0
     out_idx = np.empty(n_lines, np.int64)
     out_c = np.empty((n_lines, 2))
     out_n = np.empty((n_lines, 2))
@@ -475,6 +545,10 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
         R = T[:3, :3].copy()
         t = T[:3, 3].copy()
         v = closest_view(orientations, R, t)
+        if occluded:
+            for m in range(n_lines):
+                ok, x, y, z, _, _ = _point_in_camera(centers[v], normals[v], m, R, t)
+                keep[m] = not (ok and _covered(occ_depth, occ_step, occ_radius, fx * x / z + cx, fy * y / z + cy, z))
         count = build_lines(frame, posterior_f, shift, nbins, centers[v, :n_lines], normals[v, :n_lines],
                             d_f[v, :n_lines], d_b[v, :n_lines], R, t, fx, fy, cx, cy, scale, n_seg, h_f, D,
                             var_min, min_cont, keep, out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var,

@@ -1,9 +1,10 @@
 """Several bodies in the same frames, with occlusion between them.
 
-Each body has its own Tracker (colour model, motion model); in every correspondence iteration a
-line of one body is dropped when its centre, or a point occlusion_dilation_px away, is covered by
-another body nearer the camera, found by ray casting the other bodies' meshes at their current
-poses (embree; no rendering).
+Each body has its own Tracker (colour model, motion model). Once per frame, a coarse depth image
+of every body at its predicted pose is rasterised (rbot.occlusion; cells of depth_cell_px pixels);
+in every correspondence iteration a line of one body is dropped when its centre, or a point
+occlusion_dilation_px away, falls where another body is nearer the camera. The bodies' iterations
+are then independent, and each runs its fused compiled loop.
 """
 from __future__ import annotations
 
@@ -13,17 +14,19 @@ from .camera import Intrinsics
 from .config import TrackerConfig
 from .errors import InputError
 from .geometry import check_pose
+from .occlusion import OcclusionMap, grid_shape
 from .tracker import Tracker, TrackResult
 
 
 class MultiTracker:
     """Tracks several bodies in the same frames. Each body keeps its own colour model; a line of
-    one body is dropped when its centre (or a point occlusion_dilation_px away, 5-point cross) is
-    covered by another body nearer the camera, found by ray casting the other bodies' meshes at
-    their current poses (embree; no rendering). Motion prediction works per body; the recovery
-    search is single-body only (Tracker)."""
+    one body is dropped when its centre (or a point occlusion_dilation_px away, 5-point cross)
+    falls where another body is nearer the camera, in a depth image of the other bodies at their
+    predicted poses rasterised once per frame (cells of depth_cell_px px). Motion prediction works
+    per body; the recovery search is single-body only (Tracker)."""
 
-    def __init__(self, bodies, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig()):
+    def __init__(self, bodies, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig(),
+                 depth_cell_px: int = 4):
         if len(bodies) != len(templates) or not bodies:
             raise InputError(f"MultiTracker needs one templates object per body, got {len(bodies)} bodies and "
                              f"{len(templates)} templates")
@@ -31,17 +34,18 @@ class MultiTracker:
         if len(configs) != len(bodies):
             raise InputError(f"MultiTracker got {len(configs)} configs for {len(bodies)} bodies: pass one "
                              "TrackerConfig for all, or a list with one per body")
+        if isinstance(depth_cell_px, bool) or not isinstance(depth_cell_px, (int, np.integer)) or not 1 <= depth_cell_px <= 32:
+            raise InputError(f"depth_cell_px must be an integer in 1..32 (pixels per depth-image cell), got {depth_cell_px!r}")
         self.bodies = list(bodies)
         self.trackers = [Tracker(t, intrinsics, c) for t, c in zip(templates, configs)]
         for b, t in zip(self.bodies, templates):
             if b.mesh_hash != t.mesh_hash:
                 raise InputError(f"templates of {t.body_name!r} were made for another mesh than body {b.name!r}")
         self.intrinsics = intrinsics
+        self.depth_cell_px = int(depth_cell_px)
         self._poses = [None] * len(bodies)
         meshes = [b.merged_mesh() for b in self.bodies]
-        self._rays = [m.ray for m in meshes]
-        # plane of every triangle (unit normal, offset) for hit distances from intersects_first
-        self._planes = [(np.asarray(m.face_normals), np.einsum("ij,ij->i", m.face_normals, m.vertices[m.faces[:, 0]]))
+        self._meshes = [(np.ascontiguousarray(m.vertices, dtype=np.float64), np.ascontiguousarray(m.faces, dtype=np.int64))
                         for m in meshes]
 
     @property
@@ -68,39 +72,26 @@ class MultiTracker:
         for k in idx:
             self.trackers[k].reset(frame, None if poses is None else poses[k], _prepared=True)
 
-    def _occlusion_for(self, b):
-        cam = self.intrinsics
-        r = self.trackers[b].config.occlusion_dilation_px
-        offsets = np.array([[0.0, 0.0], [r, 0.0], [-r, 0.0], [0.0, r], [0.0, -r]])
+    def depth_images(self, poses) -> list:
+        """(h, w) depth image (metres, inf where empty) of each body at its pose (None: absent)."""
+        shape = grid_shape(self.intrinsics, self.depth_cell_px)
+        out = []
+        for (V, F), T, tr in zip(self._meshes, poses, self.trackers):
+            d = np.full(shape, np.inf)
+            if T is not None:
+                tr.backend.rasterise_depth(V, F, T, self.intrinsics, self.depth_cell_px, d)
+            out.append(d)
+        return out
 
-        tracker = self.trackers[b]
-
-        def keep(center, Xc):
-            t0 = tracker.timers.tic()
-            m = len(center)
-            uv = (center[:, None, :] + offsets[None]).reshape(-1, 2)
-            d = np.column_stack([(uv[:, 0] - cam.cx) / cam.fx, (uv[:, 1] - cam.cy) / cam.fy, np.ones(len(uv))])
-            d /= np.linalg.norm(d, axis=1, keepdims=True)
-            own = np.repeat(np.linalg.norm(Xc, axis=1), len(offsets))
-            covered = np.zeros(len(uv), dtype=bool)
-            for o, T in enumerate(self._poses):
-                if o == b or T is None:
-                    continue
-                R, t = T[:3, :3], T[:3, 3]
-                origin = -R.T @ t  # the camera centre in body o's frame
-                dirs = d @ R
-                tri = self._rays[o].intersects_first(np.tile(origin, (len(uv), 1)), dirs)
-                hit = np.flatnonzero(tri >= 0)
-                if len(hit):
-                    nrm, off = self._planes[o]
-                    nf = nrm[tri[hit]]
-                    dist = (off[tri[hit]] - nf @ origin) / np.einsum("ij,ij->i", nf, dirs[hit])  # ray-plane
-                    covered[hit[dist < own[hit]]] = True
-            out = ~covered.reshape(m, len(offsets)).any(axis=1)
-            tracker.timers.toc("occlusion", t0)
-            return out
-
-        return keep
+    def occlusion_maps(self, poses) -> list:
+        """For each body, the OcclusionMap of the other bodies at `poses` (its occlusion test)."""
+        depth = self.depth_images(poses)
+        maps = []
+        for b, tr in enumerate(self.trackers):
+            others = [d for o, d in enumerate(depth) if o != b]
+            nearest = np.minimum.reduce(others) if others else np.full_like(depth[b], np.inf)
+            maps.append(OcclusionMap(nearest, self.depth_cell_px, tr.config.occlusion_dilation_px))
+        return maps
 
     def refine(self, frame, poses) -> list:
         """track() on the frame of the last reset()/track(): no prediction, not taken for motion."""
@@ -122,19 +113,15 @@ class MultiTracker:
             if not tr._colour_model_ready(frame, start[k]):
                 results[k] = TrackResult(T0[k], 0, 0.0, True, 0)
         active = [k for k in range(self.n_bodies) if results[k] is None]
-        for k, tr in enumerate(self.trackers):
-            tr.occlusion = self._occlusion_for(k)
-        n_iter = [0] * self.n_bodies
+        t0 = self.trackers[0].timers.tic()
+        maps = self.occlusion_maps(start)  # the others at their predicted poses, once per frame
+        self.trackers[0].timers.toc("occlusion", t0)
         try:
-            # the bodies take their correspondence iterations in turn, each seeing the others' current poses
-            for i in range(max(self.trackers[k].config.n_corr_iterations for k in active) if active else 0):
-                for k in active:
-                    if i < self.trackers[k].config.n_corr_iterations:
-                        self._poses[k], n = self.trackers[k].iterate(frame, self._poses[k], [i])
-                        n_iter[k] += n
             for k in active:
                 tr = self.trackers[k]
-                results[k], T_final = tr.evaluate(frame, T0[k], self._poses[k], n_iter[k])
+                tr.occlusion = maps[k]
+                self._poses[k], n = tr.iterate(frame, start[k], range(tr.config.n_corr_iterations))
+                results[k], T_final = tr.evaluate(frame, T0[k], self._poses[k], n)
                 if T_final is not None:
                     tr.update_colour_model(frame, T_final)
         finally:

@@ -272,14 +272,13 @@ def test_multi_body_occlusion(templates_cache, rng):
     img = render_over_photo([b1, b2], [T1, T2], seed=3)
     mt = MultiTracker([b1, b2], [t1, t2], CAM)
     mt.reset(img, [T1, T2])
-    keep = mt._occlusion_for(0)
-    mt._poses = [T1, T2]
+    keep = mt.occlusion_maps([T1, T2])[0]
     from rbot.method import Projection
 
     proj = Projection(t1, T1, 200, CAM)
     kept = keep(proj.center, proj.Xc)
     assert 0 < kept.sum() < len(kept)  # some drill lines are covered by the bracket
-    assert keep_all(mt, t2, T2)
+    assert keep_all(mt, t2, T2, T1)
     P = [_perturb(T1, rng, 4.0, 0.015), _perturb(T2, rng, 4.0, 0.015)]
     for _ in range(4):
         P = [r.T_camera_body for r in mt.track(img, P)]
@@ -288,8 +287,8 @@ def test_multi_body_occlusion(templates_cache, rng):
         assert et < 0.005 and er < 1.0
 
 
-def keep_all(mt, t2, T2):
+def keep_all(mt, t2, T2, T1):
     from rbot.method import Projection
 
     proj = Projection(t2, T2, 200, CAM)
-    return mt._occlusion_for(1)(proj.center, proj.Xc).all()  # the nearer body is never covered
+    return mt.occlusion_maps([T1, T2])[1](proj.center, proj.Xc).all()  # the nearer body is never covered

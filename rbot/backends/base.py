@@ -12,7 +12,8 @@ A backend provides
         sample fg/bg pixels along the contour normals at T and update the histograms
 and inherits score() (view, valid lines and confidence at a final pose, from lines() and
 confidence(); the compiled backend computes it in one call), score_many() (the same for many
-hypotheses of a pose search) and iterations(), the correspondence iterations of one frame; a backend may replace it
+hypotheses of a pose search), rasterise_depth() (the other bodies' depth image for occlusion,
+rbot.occlusion) and iterations(), the correspondence iterations of one frame; a backend may replace it
 by a fused version when there is no occlusion and no timing (the compiled one does).
 """
 from __future__ import annotations
@@ -58,6 +59,12 @@ class Backend:
 
         out = [self.score(method, histograms, frame, T, None, scale)[1:] for T in Ts]
         return np.array([c for _, c in out], dtype=np.float64), np.array([n for n, _ in out], dtype=np.int64)
+
+    def rasterise_depth(self, vertices, faces, T, intrinsics, step: int, out) -> None:
+        """Depth image of a mesh at pose T into out (h, w), cells of step px (rbot.occlusion)."""
+        from ..occlusion import rasterise_depth_numpy
+
+        rasterise_depth_numpy(vertices, faces, T, intrinsics, step, out)
 
     def correspondence_iteration(self, method, histograms, frame, T, i, occlusion=None, timers=None):
         """Lines at the scale of iteration i, then its Newton steps; (T, n_steps)."""

@@ -5,8 +5,17 @@ import numpy as np
 
 from .. import _kernels
 from ..correspondence import Lines
+from ..occlusion import OcclusionMap
 from .base import Backend
 from .numpy_ref import valid_projection
+
+
+_NO_DEPTH = np.empty((0, 0))
+
+
+def _occlusion_args(occlusion):
+    """The kernels' (depth image, cell px, dilation px) of an OcclusionMap; an empty image for none."""
+    return (_NO_DEPTH, 4, 0.0) if occlusion is None else (occlusion.depth, occlusion.step, occlusion.radius)
 
 
 class CompiledBackend(Backend):
@@ -49,13 +58,13 @@ class CompiledBackend(Backend):
                      prob=prob, seg_f=segf, scale=scale)
 
     def score(self, method, histograms, frame, T, occlusion=None, scale=1):
-        if occlusion is not None:
+        if occlusion is not None and not isinstance(occlusion, OcclusionMap):
             return super().score(method, histograms, frame, T, occlusion, scale)
         cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
         view, count, contrast = _kernels.score_pose(
             frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
             t.orientations, T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, cfg.n_segments,
-            method.h_f, cfg.distribution_length, method.var_min, cfg.min_continuous_distance, scale)
+            method.h_f, cfg.distribution_length, method.var_min, cfg.min_continuous_distance, scale, *_occlusion_args(occlusion))
         return int(view), int(count), (float(min(max(contrast, 0.0), 1.0)) if count > 0 else 0.0)
 
     def score_many(self, method, histograms, frame, Ts, scale):
@@ -109,9 +118,16 @@ class CompiledBackend(Backend):
             h.initialized = True
         return bool(ok)
 
+    def rasterise_depth(self, vertices, faces, T, intrinsics, step: int, out) -> None:
+        cam = intrinsics
+        _kernels.rasterise_depth(vertices, faces, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),
+                                 cam.fx, cam.fy, cam.cx, cam.cy, int(step), out)
+
     def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
-        """One fused compiled call for a contiguous range of iterations when there is no occlusion and no timing."""
-        if (not fused or occlusion is not None or (timers is not None and timers.enabled)
+        """One fused compiled call for a contiguous range of iterations when there is no timing and
+        no occlusion, or occlusion by a depth image (rbot.occlusion.OcclusionMap)."""
+        if (not fused or (occlusion is not None and not isinstance(occlusion, OcclusionMap))
+                or (timers is not None and timers.enabled)
                 or not isinstance(iterations, range) or iterations.step != 1 or iterations.start < 0):
             return super().iterations(method, histograms, frame, T, iterations, occlusion, timers)
         cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
@@ -120,5 +136,6 @@ class CompiledBackend(Backend):
             t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, method.scales,
             iterations.stop, cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min,
             cfg.min_continuous_distance, method.sds, cfg.n_update_iterations, cfg.n_global_iterations,
-            cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines, iterations.start)
+            cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines, iterations.start,
+            *_occlusion_args(occlusion))
         return T, int(n)
