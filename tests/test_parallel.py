@@ -95,3 +95,26 @@ def test_cli_workers_option(four_runs, tmp_path, capsys):
 
     assert main(["evaluate", str(four_runs), "--workers", "0", "--quiet"]) == 1
     assert "workers must be an integer" in capsys.readouterr().err
+
+
+def test_rendering_in_workers_writes_the_serial_frames(tmp_path):
+    """render-sequence --workers: the objects rendered in two processes give the same files."""
+    from conftest import osmesa_available
+
+    if not osmesa_available():
+        pytest.skip("OSMesa is not installed")
+    from rbot.cli import _centred_body
+    from rbot.bench.sequence import SequenceSpec, write_sequence
+
+    bodies = {n: _centred_body(MESHES / f"{n}.obj", "m", True) for n in ("house", "mug")}
+    occ = _centred_body(MESHES / "lbracket.obj", "m", True)
+    spec = SequenceSpec(n_frames=3, variants=("a_regular", "c_noisy"), seed=2)
+    write_sequence(tmp_path / "serial", bodies, occ, spec, progress=False)
+    write_sequence(tmp_path / "workers", bodies, occ, spec, progress=False, workers=2)
+    files = sorted(p.relative_to(tmp_path / "serial") for p in (tmp_path / "serial").rglob("*") if p.is_file())
+    assert len(files) == 4 + 2 * 7  # two pose files, camera, occluder; per object 2 variants x 3 frames, its mesh
+    for f in files:
+        assert (tmp_path / "serial" / f).read_bytes() == (tmp_path / "workers" / f).read_bytes(), f
+    with pytest.raises(InputError, match="workers must be an integer"):
+        write_sequence(tmp_path / "x", bodies, occ, spec, progress=False, workers=0)
+    assert not (tmp_path / "x").exists()  # refused before anything was written

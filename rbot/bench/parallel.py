@@ -1,4 +1,4 @@
-"""Where the runs of an evaluation execute: in this process, in worker processes on this machine
+"""Where the runs of an evaluation (or the objects of a rendered dataset) execute: in this process, in worker processes on this machine
 (`workers=N`, concurrent.futures with spawned processes), or on a Dask distributed cluster
 (`scheduler="tcp://host:8786"`). Every run is independent (its own tracker, its own frames), so the
 results are the same as the serial run's, pose for pose; only the measured times differ.
@@ -59,22 +59,22 @@ def check_execution(workers: int = 1, scheduler: str | None = None) -> None:
 
 
 def run_tasks(tasks: list, workers: int = 1, scheduler: str | None = None,
-              on_done: Callable[[int, Any], None] | None = None) -> list:
-    """RunResults of `tasks`, in their order. on_done(index, result) is called as each run finishes
-    (progress bars, resumable studies); an exception in a run is raised here once the others have
-    been stopped."""
+              on_done: Callable[[int, Any], None] | None = None, fn: Callable = run_task) -> list:
+    """fn(task) for every task (default run_task: RunResults), in their order. on_done(index, result)
+    is called as each finishes (progress bars, resumable studies); an exception in a task is raised
+    here once the others have been stopped. fn must be a module-level function (sent by name)."""
     check_execution(workers, scheduler)
     if scheduler is not None:
-        return _on_dask(tasks, scheduler, on_done)
+        return _on_dask(tasks, scheduler, on_done, fn)
     if workers == 1 or len(tasks) <= 1:
         out = []
         for i, t in enumerate(tasks):
-            out.append(run_task(t))
+            out.append(fn(t))
             if on_done is not None:
                 on_done(i, out[-1])
         return out
     _check_picklable(tasks[0])
-    return _on_processes(tasks, min(workers, len(tasks)), on_done)
+    return _on_processes(tasks, min(workers, len(tasks)), on_done, fn)
 
 
 def _check_picklable(task) -> None:
@@ -88,13 +88,13 @@ def _check_picklable(task) -> None:
                          "rbot.cli.evaluate.TrackerFactory), not a lambda or a nested function, or use workers=1") from None
 
 
-def _on_processes(tasks, workers, on_done):
+def _on_processes(tasks, workers, on_done, fn):
     import multiprocessing
     from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 
     # spawn, not fork: a forked child would inherit numba's and OpenCV's thread pools mid-state
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(run_task, t) for t in tasks]
+        futures = [pool.submit(fn, t) for t in tasks]
         index = {f: i for i, f in enumerate(futures)}
         pending = set(futures)
         while pending:
@@ -109,7 +109,7 @@ def _on_processes(tasks, workers, on_done):
         return [f.result() for f in futures]
 
 
-def _on_dask(tasks, scheduler, on_done):
+def _on_dask(tasks, scheduler, on_done, fn):
     from distributed import Client, as_completed
 
     try:
@@ -118,7 +118,7 @@ def _on_dask(tasks, scheduler, on_done):
         raise InputError(f"cannot reach the Dask scheduler at {scheduler} ({e}); start one with "
                          "`dask scheduler` and workers with `dask worker ADDRESS`, or run without --scheduler") from None
     try:
-        futures = [client.submit(run_task, t, pure=False) for t in tasks]
+        futures = [client.submit(fn, t, pure=False) for t in tasks]
         index = {f.key: i for i, f in enumerate(futures)}
         for f in as_completed(futures):
             if f.status == "error":

@@ -239,16 +239,18 @@ class SequenceSpec:
             raise InputError(f"noise_order must be 'noise_then_blur' or 'blur_then_noise', got {self.noise_order!r}")
 
 
-def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSpec(), progress: bool = True) -> Path:
+def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSpec(), progress: bool = True,
+                   workers: int = 1, scheduler: str | None = None) -> Path:
     """Render `bodies` ({name: Body}) and write the RBOT layout under `root`.
 
     The trajectories depend only on spec.seed (shared by all objects, as in RBOT); frames already
-    on disk are skipped so that an interrupted run resumes."""
-    import cv2
+    on disk are skipped so that an interrupted run resumes. workers=N renders the objects in N
+    processes, scheduler='tcp://host:port' on a Dask cluster (rbot.bench.parallel; root must be
+    writable at the same path by every worker); the frames are the same as a serial run's."""
+    from .dataset import OCCLUDER_NAME, write_camera, write_poses
+    from .parallel import check_execution, run_tasks
 
-    from .dataset import OCCLUDER_NAME, write_camera, write_frame, write_poses
-    from .render import Renderer
-
+    check_execution(workers, scheduler)
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     cam = spec.intrinsics
@@ -261,53 +263,87 @@ def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSp
     write_poses(root / "poses_second.txt", occ)
     write_camera(root / "camera_calibration.txt", cam)
     occluder.mesh.copy().apply_scale(1000.0).export(root / f"{OCCLUDER_NAME}.obj")
-    light = _dynamic_light_params(len(traj), spec.seed)
-    noise_rng_seed = [spec.seed, 99]
+    tasks = [_BodyRender(str(root.resolve()), name, body, occluder, spec, traj, occ) for name, body in bodies.items()]
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(bodies) * len(traj), desc="render", unit="frame")
-    for name, body in bodies.items():
-        d = root / name / "frames"
-        d.mkdir(parents=True, exist_ok=True)
-        body.mesh.copy().apply_scale(1000.0).export(root / name / f"{name}.obj")
-        bg = MovingBackground(cam, len(traj), seed=spec.seed, photo=spec.photo_background)
-        r1 = Renderer(cam, [body])
-        r2 = Renderer(cam, [body, occluder]) if "d_occlusion" in spec.variants else None
-        for i in range(len(traj)):
-            paths = {v: d / f"{v}{i:04d}.png" for v in spec.variants}
-            if all(p.exists() for p in paths.values()):
-                if bar is not None:
-                    bar.update(1)
-                continue
-            background = bg.frame(i)
-            out = {}
-            if "a_regular" in spec.variants:
-                out["a_regular"] = r1.render([traj[i]], _lighting("fixed", i, None), background, masks=False).rgb
-            if "b_dynamiclight" in spec.variants or "c_noisy" in spec.variants:
-                dyn = r1.render([traj[i]], _lighting("dynamic", i, light), background, masks=False).rgb
-                out["b_dynamiclight"] = dyn
-                if "c_noisy" in spec.variants:
-                    nrng = np.random.default_rng(noise_rng_seed + [i])
-                    clean = dyn
-                    if spec.noise_order == "blur_then_noise" and spec.blur_sigma > 0:
-                        clean = cv2.GaussianBlur(dyn, (0, 0), spec.blur_sigma)
-                    noisy = clean.astype(np.float32) + nrng.normal(0, spec.noise_sigma, dyn.shape).astype(np.float32)
-                    out["c_noisy"] = np.clip(noisy, 0, 255).astype(np.uint8)
-            if r2 is not None:
-                out["d_occlusion"] = r2.render([traj[i], occ[i]], _lighting("dynamic", i, light), background,
-                                               masks=False).rgb
-            for v, p in paths.items():
-                img = out[v]
-                if spec.blur_sigma > 0 and not (v == "c_noisy" and spec.noise_order == "blur_then_noise"):
-                    img = cv2.GaussianBlur(img, (0, 0), spec.blur_sigma)
-                write_frame(p, img)
-            if bar is not None:
-                bar.update(1)
-        r1.close()
-        if r2 is not None:
-            r2.close()
+    if workers == 1 and scheduler is None:
+        for t in tasks:
+            render_body(t, None if bar is None else (lambda: bar.update(1)))
+    else:
+        run_tasks(tasks, workers, scheduler, on_done=None if bar is None else (lambda i, r: bar.update(len(traj))),
+                  fn=render_body)
     if bar is not None:
         bar.close()
     return root
+
+
+@dataclass
+class _BodyRender:
+    """The frames of one object (a task of write_sequence)."""
+
+    root: str
+    name: str
+    body: object
+    occluder: object
+    spec: SequenceSpec
+    traj: np.ndarray
+    occ: np.ndarray
+
+
+def render_body(task: _BodyRender, on_frame=None) -> int:
+    """Render and write every frame of one object in every variant of task.spec; returns the
+    number of frames rendered (frames already on disk are skipped)."""
+    import cv2
+
+    from .dataset import write_frame
+    from .render import Renderer
+
+    spec, body, occluder, traj, occ, name = task.spec, task.body, task.occluder, task.traj, task.occ, task.name
+    root, cam = Path(task.root), spec.intrinsics
+    light = _dynamic_light_params(len(traj), spec.seed)
+    noise_rng_seed = [spec.seed, 99]
+    d = root / name / "frames"
+    d.mkdir(parents=True, exist_ok=True)
+    body.mesh.copy().apply_scale(1000.0).export(root / name / f"{name}.obj")
+    bg = MovingBackground(cam, len(traj), seed=spec.seed, photo=spec.photo_background)
+    r1 = Renderer(cam, [body])
+    r2 = Renderer(cam, [body, occluder]) if "d_occlusion" in spec.variants else None
+    n_done = 0
+    for i in range(len(traj)):
+        paths = {v: d / f"{v}{i:04d}.png" for v in spec.variants}
+        if all(p.exists() for p in paths.values()):
+            if on_frame is not None:
+                on_frame()
+            continue
+        background = bg.frame(i)
+        out = {}
+        if "a_regular" in spec.variants:
+            out["a_regular"] = r1.render([traj[i]], _lighting("fixed", i, None), background, masks=False).rgb
+        if "b_dynamiclight" in spec.variants or "c_noisy" in spec.variants:
+            dyn = r1.render([traj[i]], _lighting("dynamic", i, light), background, masks=False).rgb
+            out["b_dynamiclight"] = dyn
+            if "c_noisy" in spec.variants:
+                nrng = np.random.default_rng(noise_rng_seed + [i])
+                clean = dyn
+                if spec.noise_order == "blur_then_noise" and spec.blur_sigma > 0:
+                    clean = cv2.GaussianBlur(dyn, (0, 0), spec.blur_sigma)
+                noisy = clean.astype(np.float32) + nrng.normal(0, spec.noise_sigma, dyn.shape).astype(np.float32)
+                out["c_noisy"] = np.clip(noisy, 0, 255).astype(np.uint8)
+        if r2 is not None:
+            out["d_occlusion"] = r2.render([traj[i], occ[i]], _lighting("dynamic", i, light), background,
+                                           masks=False).rgb
+        for v, p in paths.items():
+            img = out[v]
+            if spec.blur_sigma > 0 and not (v == "c_noisy" and spec.noise_order == "blur_then_noise"):
+                img = cv2.GaussianBlur(img, (0, 0), spec.blur_sigma)
+            write_frame(p, img)
+        n_done += 1
+        if on_frame is not None:
+            on_frame()
+    r1.close()
+    if r2 is not None:
+        r2.close()
+    return n_done

@@ -24,6 +24,9 @@ def add_render_sequence_parser(sub):
     p.add_argument("--blur-sigma", type=float, default=0.6, help="camera blur of every frame (px)")
     p.add_argument("--noise-order", default="noise_then_blur", choices=["noise_then_blur", "blur_then_noise"],
                    help="c_noisy: blur after the noise (default) or before it (sharp sensor noise)")
+    p.add_argument("--workers", type=int, default=1, help="render the objects in N processes (the same frames)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="render them on a Dask cluster (the output folder must be shared by the workers)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=render_sequence)
 
@@ -31,8 +34,10 @@ def add_render_sequence_parser(sub):
 def render_sequence(args) -> int:
     from ..bench.dataset import VARIANTS
     from ..errors import InputError
+    from ..bench.parallel import check_execution
     from ..bench.sequence import SequenceSpec, motion_statistics, write_sequence
 
+    check_execution(args.workers, args.scheduler)
     variants = tuple(args.variants or VARIANTS)
     bad = [v for v in variants if v not in VARIANTS]
     if bad:
@@ -55,7 +60,8 @@ def render_sequence(args) -> int:
                         photo_background=not args.procedural_background, noise_sigma=args.noise_sigma,
                         blur_sigma=args.blur_sigma, noise_order=args.noise_order)
     t0 = time.perf_counter()
-    root = write_sequence(args.root, bodies, occluder, spec, progress=not args.quiet)
+    root = write_sequence(args.root, bodies, occluder, spec, progress=not args.quiet, workers=args.workers,
+                          scheduler=args.scheduler)
     from ..bench.dataset import read_poses
 
     st = motion_statistics(read_poses(Path(root) / "poses_first.txt"), max(b.diameter for b in bodies.values()))
