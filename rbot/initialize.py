@@ -1,0 +1,126 @@
+"""Starting a track from a 2D box instead of a 6-DoF pose (Tracker.initialize).
+
+1. A colour model from the box alone: foreground = the pixels of the ellipse inscribed in the box
+   (a body usually fills it), background = a ring around the box (a quarter of its size, inside
+   the image).
+2. The pose search of rbot.pose_search in the box under that model (rotation grid, depth from the
+   box size, or from `distance` when given), the best candidates refined.
+3. Each candidate judged as it would track: a colour model learnt at the candidate itself, the
+   correspondence iterations again, the confidence under that model; best first.
+The tracker is reset at the best candidate (its colour model learnt there). When the next
+candidate is nearly as confident and a different pose (a rotation about the line of sight or a
+symmetry the silhouette cannot tell apart), the result says so (`ambiguous`) and carries them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+from .geometry import rotation_angle
+from .histograms import ColorHistograms
+from .pose_search import Candidate, PoseSearch, check_box, hypotheses_in_box
+
+#: The pose search from a box: a finer grid than re-detection's (162 directions x 12 in-plane angles,
+#: ~15 deg and 30 deg apart), and depths 0.95 / 1.05 / 1.15 x the one that fills the box (boxes from
+#: detectors are loose by a few per cent, which would put every hypothesis too near).
+INIT_SEARCH = dict(n_divides=2, n_inplane=12, depth_scales=(0.95, 1.05, 1.15), refine=64)
+
+#: A body is found only if the best candidate's contour contrast under the box's own colour model
+#: (box_confidence x box_separability: the raw contrast, not normalised) reaches this. Measured:
+#: correct finds 0.28-0.40 (rbot's sequences and the test scene), boxes without the body at most
+#: 0.20: a thin margin, see docs/results.md.
+MIN_BOX_CONTRAST = 0.24
+
+#: Candidates within this confidence of the best and more than AMBIGUOUS_DEG apart are ambiguous.
+AMBIGUOUS_CONFIDENCE = 0.05
+AMBIGUOUS_DEG = 15.0
+
+
+@dataclass
+class InitResult:
+    """found: a pose was found (see MIN_BOX_CONTRAST and the lost threshold);
+    T_camera_body: the best candidate (None when nothing was found); confidence of it (under the
+    colour model learnt there); candidates: every refined candidate, best first; ambiguous: another
+    candidate is nearly as confident and a different pose; box_separability: how well the box's
+    own colour model separates; box_confidence: the best candidate's confidence under it."""
+
+    found: bool
+    T_camera_body: np.ndarray | None
+    confidence: float
+    candidates: list = field(default_factory=list)
+    ambiguous: bool = False
+    box_separability: float = 0.0
+    box_confidence: float = 0.0
+
+
+def box_colour_model(frame, box, n_bins: int) -> ColorHistograms | None:
+    """Histograms from the box: the inscribed ellipse as foreground, a ring around the box as
+    background (None when either side has no pixel in the image)."""
+    H, W = frame.shape[:2]
+    x, y, w, h = box
+    vv, uu = np.mgrid[0:H, 0:W]
+    cu, cv = x + 0.5 * w - 0.5, y + 0.5 * h - 0.5
+    inside = ((uu - cu) / (0.5 * w)) ** 2 + ((vv - cv) / (0.5 * h)) ** 2 <= 1.0
+    m = 0.25
+    ring = ((uu >= x - m * w) & (uu < x + (1 + m) * w) & (vv >= y - m * h) & (vv < y + (1 + m) * h)
+            & ~((uu >= x) & (uu < x + w) & (vv >= y) & (vv < y + h)))
+    if not inside.any() or not ring.any():
+        return None
+    hist = ColorHistograms(n_bins)
+    hist.update(frame[inside], frame[ring], 1.0, 1.0)
+    return hist if hist.initialized else None
+
+
+def initialize(tracker, frame, box, distance: float | None = None, rotation=None, n_candidates: int = 4,
+               search: PoseSearch | None = None) -> InitResult:
+    """Find the body in `box` (x, y, w, h px) of `frame` without a pose; see the module docstring.
+    distance: approximate camera distance (m) of the body, e.g. from a depth sensor; rotation: a
+    rough 3x3 R_camera_body to try first."""
+    frame = tracker.prepare_frame(frame)
+    box = check_box(box, tracker.intrinsics)
+    if distance is not None and not (isinstance(distance, (int, float)) and np.isfinite(distance) and distance > 0):
+        raise InputError(f"distance must be a positive number of metres, got {distance!r}")
+    model = box_colour_model(frame, box, tracker.config.n_bins)
+    if model is None:
+        raise InputError(f"box {box} leaves no pixel inside or around it in the image")
+    search = search or PoseSearch(tracker, **INIT_SEARCH)
+    Ts = search.hypotheses(box, distance)
+    if distance is not None:  # the depth from the box size, replaced by the given distance
+        Ts[:, :3, 3] *= (distance / np.maximum(Ts[:, 2, 3], 1e-6))[:, None]
+    if rotation is not None:
+        from .geometry import check_rotation
+
+        R = check_rotation(rotation, "rotation")[None]
+        first = hypotheses_in_box(tracker.templates, R, box, tracker.intrinsics, depth_hint=distance)
+        if distance is not None:
+            first[:, :3, 3] *= distance / max(first[0, 2, 3], 1e-6)
+        Ts = np.concatenate([first, Ts])
+    saved = tracker.histograms, tracker._separability_ref
+    tracker.histograms, tracker._separability_ref = model, model.separability()
+    try:
+        found = search.search(frame, box, Ts, n_candidates=n_candidates)
+    finally:
+        tracker.histograms, tracker._separability_ref = saved
+    judged = []
+    for c in found:  # as it would track: a colour model learnt at the candidate
+        tracker.reset(frame, c.T_camera_body, _prepared=True)
+        T, n = tracker.iterate(frame, c.T_camera_body, range(tracker.config.n_corr_iterations))
+        r, p = tracker.evaluate(frame, T, T, n)
+        if p is not None:
+            judged.append((Candidate(p, r.confidence, r.n_valid_lines), c.confidence))
+    judged.sort(key=lambda j: -j[0].confidence)
+    box_sep = model.separability()
+    if not judged:
+        tracker.reset()
+        return InitResult(False, None, 0.0, [], box_separability=box_sep)
+    best, best_box = judged[0]
+    tracker.reset(frame, best.T_camera_body, _prepared=True)
+    ambiguous = any(best.confidence - c.confidence <= AMBIGUOUS_CONFIDENCE and np.degrees(
+        rotation_angle(best.T_camera_body[:3, :3].T @ c.T_camera_body[:3, :3])) > AMBIGUOUS_DEG for c, _ in judged[1:])
+    ok = best.confidence >= tracker.config.lost_threshold and best_box * box_sep >= MIN_BOX_CONTRAST
+    if not ok:
+        tracker.reset()
+    return InitResult(ok, best.T_camera_body if ok else None, best.confidence, [c for c, _ in judged], ambiguous,
+                      box_separability=box_sep, box_confidence=best_box)
