@@ -27,10 +27,10 @@ from .pose_search import Candidate, PoseSearch, check_box, hypotheses_in_box
 #: detectors are loose by a few per cent, which would put every hypothesis too near).
 INIT_SEARCH = dict(n_divides=2, n_inplane=12, depth_scales=(0.95, 1.05, 1.15), refine=64)
 
-#: A body is found only if the best candidate's contour contrast under the box's own colour model
-#: (box_confidence x box_separability: the raw contrast, not normalised) reaches this. Measured:
-#: correct finds 0.28-0.40 (rbot's sequences and the test scene), boxes without the body at most
-#: 0.20: a thin margin, see docs/results.md.
+#: A body is found only if the best candidate, refined, has this contour contrast under the box's
+#: own colour model (box_confidence x box_separability: the raw contrast, not normalised). Measured:
+#: correct finds 0.33-0.51 on rbot's sequences and 0.25 on the drill of the getting-started example
+#: (0.19 from its mp4), boxes without the body at most 0.20: the two overlap, see docs/results.md.
 MIN_BOX_CONTRAST = 0.24
 
 #: Candidates within this confidence of the best and more than AMBIGUOUS_DEG apart are ambiguous.
@@ -74,10 +74,12 @@ def box_colour_model(frame, box, n_bins: int) -> ColorHistograms | None:
 
 
 def initialize(tracker, frame, box, distance: float | None = None, rotation=None, n_candidates: int = 4,
-               search: PoseSearch | None = None) -> InitResult:
+               search: PoseSearch | None = None, min_contrast: float | None = None) -> InitResult:
     """Find the body in `box` (x, y, w, h px) of `frame` without a pose; see the module docstring.
     distance: approximate camera distance (m) of the body, e.g. from a depth sensor; rotation: a
-    rough 3x3 R_camera_body to try first."""
+    rough 3x3 R_camera_body to try first; min_contrast: the found threshold (default
+    MIN_BOX_CONTRAST; lower it for bodies that fill little of their box or compressed video, at
+    the risk of taking an empty box for the body)."""
     frame = tracker.prepare_frame(frame)
     box = check_box(box, tracker.intrinsics)
     if distance is not None and not (isinstance(distance, (int, float)) and np.isfinite(distance) and distance > 0):
@@ -109,7 +111,11 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
         T, n = tracker.iterate(frame, c.T_camera_body, range(tracker.config.n_corr_iterations))
         r, p = tracker.evaluate(frame, T, T, n)
         if p is not None:
-            judged.append((Candidate(p, r.confidence, r.n_valid_lines), c.confidence))
+            own = tracker.histograms, tracker._separability_ref
+            tracker.histograms, tracker._separability_ref = model, model.separability()
+            in_box = tracker.evaluate(frame, p, p, 0)[0].confidence  # the refined pose under the box's colours
+            tracker.histograms, tracker._separability_ref = own
+            judged.append((Candidate(p, r.confidence, r.n_valid_lines), in_box))
     judged.sort(key=lambda j: -j[0].confidence)
     box_sep = model.separability()
     if not judged:
@@ -119,7 +125,8 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
     tracker.reset(frame, best.T_camera_body, _prepared=True)
     ambiguous = any(best.confidence - c.confidence <= AMBIGUOUS_CONFIDENCE and np.degrees(
         rotation_angle(best.T_camera_body[:3, :3].T @ c.T_camera_body[:3, :3])) > AMBIGUOUS_DEG for c, _ in judged[1:])
-    ok = best.confidence >= tracker.config.lost_threshold and best_box * box_sep >= MIN_BOX_CONTRAST
+    threshold = MIN_BOX_CONTRAST if min_contrast is None else float(min_contrast)
+    ok = best.confidence >= tracker.config.lost_threshold and best_box * box_sep >= threshold
     if not ok:
         tracker.reset()
     return InitResult(ok, best.T_camera_body if ok else None, best.confidence, [c for c, _ in judged], ambiguous,

@@ -142,13 +142,15 @@ class Tracker:
             self.update_colour_model(frame, T_final)
         return self._remember(result, refine)                                  # motion model, last good pose
 
-    def initialize(self, frame, box, distance: float | None = None, rotation=None, n_candidates: int = 3):
+    def initialize(self, frame, box, distance: float | None = None, rotation=None, n_candidates: int = 4,
+                   min_contrast: float | None = None):
         """Find the body in `box` (x, y, w, h px) without a pose and reset the tracker there:
         rbot.initialize.InitResult (found, T_camera_body, confidence, candidates, ambiguous).
-        distance (m) and rotation (3x3 R_camera_body) are optional hints."""
+        distance (m) and rotation (3x3 R_camera_body) are optional hints; min_contrast the found
+        threshold (rbot.initialize.MIN_BOX_CONTRAST)."""
         from .initialize import initialize
 
-        return initialize(self, frame, box, distance, rotation, n_candidates)
+        return initialize(self, frame, box, distance, rotation, n_candidates, min_contrast=min_contrast)
 
     # ------------------------------------------------------------------ its steps
     def prepare_frame(self, frame) -> np.ndarray:

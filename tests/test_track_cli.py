@@ -101,3 +101,44 @@ def test_track_two_bodies_from_an_image_folder(tmp_path):
         T_gt = trajs[names.index(r["body"])][r["frame"]]
         et, er = pose_errors(np.array(r["T_camera_body"]), T_gt)
         assert et < 0.02 and er < 5.0
+
+
+@requires_render
+def test_track_from_a_box(tmp_path, capsys):
+    """issue 14: rbot track --init-box X,Y,W,H on an image folder: the first pose is found in the box
+    (the drill's box grown by 10 %), and the run tracks on; an empty box is a clear error."""
+    from rbot import RBOT_INTRINSICS as RCAM, Body, TemplateConfig
+    from rbot.bench.dataset import write_frame
+    from rbot.bench.render import Renderer
+    from rbot.bench.sequence import MovingBackground, random_trajectory
+    from rbot.method import Projection
+    from rbot.templates import cached_templates
+
+    body = Body.from_file(MESHES / "drill.obj", 1.0)
+    poses = random_trajectory(6, seed=2, diameter=body.diameter, intrinsics=RCAM)
+    r, bg = Renderer(RCAM, [body]), MovingBackground(RCAM, 6, seed=2)
+    (tmp_path / "frames").mkdir()
+    for i, T in enumerate(poses):
+        write_frame(tmp_path / "frames" / f"{i:03d}.png", r.render([T], background=bg.frame(i), masks=False).rgb)
+    write_camera_file(tmp_path / "cam.json", RCAM)
+    p = Projection(cached_templates(body, TemplateConfig(n_divides=3)), poses[0], 200, RCAM)
+    c = p.center[p.ok]
+    x, y, w, h = c[:, 0].min(), c[:, 1].min(), np.ptp(c[:, 0]), np.ptp(c[:, 1])
+    box = f"{x - 0.05 * w:.1f},{y - 0.05 * h:.1f},{1.1 * w:.1f},{1.1 * h:.1f}"
+    base = ["track", str(tmp_path / "frames"), "--mesh", str(MESHES / "drill.obj"), "--camera",
+            str(tmp_path / "cam.json"), "--n-divides", "3", "--quiet"]
+    assert main(base + ["--init-box", box, "--out", str(tmp_path / "out")]) == 0
+    rows = [json.loads(line) for line in (tmp_path / "out" / "poses.jsonl").read_text().splitlines()]
+    errs = [pose_errors(np.array(row["T_camera_body"]), T) for row, T in zip(rows, poses)]
+    assert len(rows) == 6 and all(e[0] < 0.02 and e[1] < 5 for e in errs), errs
+    capsys.readouterr()
+    assert main(base + ["--init-box", "5,5,90,70", "--out", str(tmp_path / "empty")]) == 1
+    assert "no body found in --init-box" in capsys.readouterr().err
+    assert not (tmp_path / "empty" / "poses.jsonl").exists()  # nothing half-written
+    for extra, msg in ((["--init-box", "1,2,3"], "expected X,Y,W,H"),
+                       (["--init-box", box, "--init-pose", "p.json"], "not both"),
+                       (["--init-box", box, "--mesh", str(MESHES / "house.obj")], "one --mesh"),
+                       ([], "--init-pose FILE"),
+                       (["--init-box", box, "--init-distance", "-1"], "--init-distance")):
+        assert main(base + extra + ["--out", str(tmp_path / "x")]) == 1
+        assert msg in capsys.readouterr().err

@@ -13,8 +13,13 @@ def add_parser(sub):
     p.add_argument("--mesh", action="append", required=True, help="mesh file (repeat for several bodies)")
     p.add_argument("--unit", default="m", help="mesh unit: mm, cm, m or metres per unit")
     p.add_argument("--camera", required=True, help="camera file (JSON/YAML: fx fy cx cy width height)")
-    p.add_argument("--init-pose", action="append", required=True,
+    p.add_argument("--init-pose", action="append", default=None,
                    help="initial T_camera_body per mesh (JSON, or a text file of 12/16 numbers)")
+    p.add_argument("--init-box", default=None, metavar="X,Y,W,H",
+                   help="instead of --init-pose (one mesh): the body's box in the first frame, in pixels; rbot "
+                        "searches for the pose in it (Tracker.initialize)")
+    p.add_argument("--init-distance", type=float, default=None,
+                   help="with --init-box: the body's approximate distance from the camera (m)")
     p.add_argument("--pose-unit", default="m", help="unit of translations in text pose files")
     p.add_argument("--out", default="rbot_track_out", help="output folder (poses.jsonl)")
     p.add_argument("--overlay", default=None, help="write an overlay video (e.g. out.mp4)")
@@ -35,6 +40,41 @@ def add_parser(sub):
     p.set_defaults(func=run)
 
 
+def _parse_box(text):
+    from ..errors import InputError
+
+    try:
+        box = tuple(float(v) for v in str(text).replace(" ", "").split(","))
+    except ValueError:
+        box = ()
+    if len(box) != 4:
+        raise InputError(f"--init-box {text!r}: expected X,Y,W,H in pixels (corner, then size), e.g. 210,140,180,160")
+    return box
+
+
+def _initialize(tracker, frame, box, distance):
+    """The first pose from the box; a clear error when nothing is found, a warning when ambiguous."""
+    import sys
+
+    import numpy as np
+
+    from ..errors import InputError
+    from ..geometry import rotation_angle
+
+    r = tracker.initialize(frame, box, distance)
+    if not r.found:
+        raise InputError(f"no body found in --init-box {box} of the first frame (best contrast "
+                         f"{r.box_confidence * r.box_separability:.2f} under the box's colours); check the box "
+                         "(x, y, w, h in pixels of the first frame), give --init-distance, or --init-pose")
+    if r.ambiguous:
+        best = r.T_camera_body
+        others = [c for c in r.candidates[1:] if np.degrees(rotation_angle(best[:3, :3].T @ c.T_camera_body[:3, :3])) > 15]
+        print(f"rbot track: warning: the box leaves {1 + len(others)} poses nearly equally likely (confidence "
+              + ", ".join(f"{c.confidence:.2f}" for c in [r.candidates[0]] + others)
+              + "); tracking the first; give --init-pose if it is the wrong one", file=sys.stderr)
+    return r.T_camera_body
+
+
 def run(args) -> int:
     import json
 
@@ -49,8 +89,19 @@ def run(args) -> int:
     from ..tracker import Tracker
 
     # 1. every argument and path, before any work
-    if len(args.mesh) != len(args.init_pose):
+    box = None
+    if args.init_box is not None:
+        if args.init_pose:
+            raise InputError("give either --init-pose or --init-box, not both")
+        if len(args.mesh) != 1:
+            raise InputError("--init-box starts one body: give one --mesh (several bodies need --init-pose)")
+        box = _parse_box(args.init_box)
+    elif not args.init_pose:
+        raise InputError("give the first frame's pose (--init-pose FILE) or the body's box in it (--init-box X,Y,W,H)")
+    elif len(args.mesh) != len(args.init_pose):
         raise InputError(f"got {len(args.mesh)} --mesh and {len(args.init_pose)} --init-pose: give one pose per mesh")
+    if args.init_distance is not None and (box is None or not args.init_distance > 0):
+        raise InputError("--init-distance is the body's distance (m, > 0) for --init-box")
     if args.source is None and args.camera_index is None:
         raise InputError("give a video file or image folder, or --camera-index N")
     if args.source is not None and args.camera_index is not None:
@@ -59,7 +110,7 @@ def run(args) -> int:
         raise InputError(f"--max-frames must be >= 1, got {args.max_frames}")
     if args.source is not None and not Path(args.source).exists():
         raise InputError(f"no such video file or image folder: {args.source}")
-    inputs = [args.source, args.camera, *args.mesh, *args.init_pose]
+    inputs = [args.source, args.camera, *args.mesh, *(args.init_pose or [])]
     out = check_output_dir(args.out, inputs=inputs, what="--out folder")  # refuses the input image folder too
     log_path = check_output_file(out / "poses.jsonl", inputs=inputs, what="pose log")
     if args.overlay:
@@ -69,7 +120,7 @@ def run(args) -> int:
         if overlay.resolve() == log_path.resolve():
             raise InputError("--overlay cannot be the pose log")
     cam = read_camera_file(args.camera)
-    poses = [read_pose_file(p, args.pose_unit) for p in args.init_pose]
+    poses = [read_pose_file(p, args.pose_unit) for p in args.init_pose] if box is None else None
     names = unique_names(args.mesh)
     bodies = [Body.from_file(m, args.unit, name=n) for m, n in zip(args.mesh, names)]
     overrides = {} if args.plain else dict(TRACK_DEFAULTS)
@@ -108,7 +159,10 @@ def run(args) -> int:
                                      f"camera file says {cam.width}x{cam.height}")
                 t0 = time.perf_counter()
                 if len(bodies) == 1:
-                    if i == 0:  # learn the colour model at the given pose, then refine it on the same frame
+                    if i == 0 and box is not None:  # find the pose in the box, then refine it like a given one
+                        poses = [_initialize(tracker, frame, box, args.init_distance)]
+                        results = [tracker.refine(frame, poses[0])]
+                    elif i == 0:  # learn the colour model at the given pose, then refine it on the same frame
                         tracker.reset(frame, poses[0])
                         results = [tracker.refine(frame, poses[0])]
                     else:
