@@ -16,6 +16,7 @@ import numpy as np
 from .backends import make_backend, numba_available  # noqa: F401  (numba_available: public helper)
 from .camera import Intrinsics
 from .config import PRESETS, TrackerConfig  # noqa: F401  (PRESETS re-exported)
+from .corrections import PoseHistory
 from .errors import InputError
 from .geometry import check_pose
 from .histograms import ColorHistograms
@@ -60,6 +61,25 @@ def check_frame(frame, intrinsics: Intrinsics) -> np.ndarray:
     return frame
 
 
+def _checked_arguments(templates, intrinsics, config) -> TrackerConfig:
+    """Tracker's arguments checked; the config (a dict of fields becomes a TrackerConfig)."""
+    from .templates import Templates
+
+    if not isinstance(templates, Templates):
+        raise InputError(f"Tracker needs rbot.Templates as its first argument, got {type(templates).__name__}; "
+                         "use Tracker.from_mesh(mesh_file, intrinsics, unit_in_metres) to build them from a mesh")
+    if isinstance(config, dict):
+        config = TrackerConfig.from_dict(config)
+    if not isinstance(config, TrackerConfig):
+        raise InputError(f"config must be a TrackerConfig, got {type(config).__name__}")
+    if not isinstance(intrinsics, Intrinsics):
+        raise InputError(f"intrinsics must be an rbot.Intrinsics, got {type(intrinsics).__name__}")
+    if config.n_lines > templates.n_points:
+        raise InputError(f"config.n_lines={config.n_lines} exceeds the {templates.n_points} points per view "
+                         "of the templates; lower n_lines or precompute with more points")
+    return config
+
+
 class Tracker:
     """Tracks one body: `track(frame, T_camera_body) -> TrackResult`.
 
@@ -72,20 +92,7 @@ class Tracker:
 
     def __init__(self, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig(),
                  backend: str = "auto"):
-        from .templates import Templates
-
-        if not isinstance(templates, Templates):
-            raise InputError(f"Tracker needs rbot.Templates as its first argument, got {type(templates).__name__}; "
-                             "use Tracker.from_mesh(mesh_file, intrinsics, unit_in_metres) to build them from a mesh")
-        if isinstance(config, dict):
-            config = TrackerConfig.from_dict(config)
-        if not isinstance(config, TrackerConfig):
-            raise InputError(f"config must be a TrackerConfig, got {type(config).__name__}")
-        if not isinstance(intrinsics, Intrinsics):
-            raise InputError(f"intrinsics must be an rbot.Intrinsics, got {type(intrinsics).__name__}")
-        if config.n_lines > templates.n_points:
-            raise InputError(f"config.n_lines={config.n_lines} exceeds the {templates.n_points} points per view "
-                             "of the templates; lower n_lines or precompute with more points")
+        config = _checked_arguments(templates, intrinsics, config)
         self.backend = make_backend(backend)
         self.templates = templates
         self.intrinsics = intrinsics
@@ -97,6 +104,7 @@ class Tracker:
         self.timers = StageTimers()  # tracker.profile = True fills TrackResult.timings_ms (benchmarks)
         self.occlusion = None  # callable(center (M, 2), Xc (M, 3)) -> keep mask, set by MultiTracker
         self._last_good = None
+        self.history = PoseHistory()  # poses of the last frames, for late corrections (correct())
         self._separability_ref = None  # the colour model's separability when it was initialised
         self._undistort = None
         if intrinsics.has_distortion:
@@ -142,12 +150,8 @@ class Tracker:
             self.update_colour_model(frame, T_final)
         return self._remember(result, refine)                                  # motion model, last good pose
 
-    def initialize(self, frame, box, distance: float | None = None, rotation=None, n_candidates: int = 4,
-                   min_contrast: float | None = None):
-        """Find the body in `box` (x, y, w, h px) without a pose and reset the tracker there:
-        rbot.initialize.InitResult (found, T_camera_body, confidence, candidates, ambiguous).
-        distance (m) and rotation (3x3 R_camera_body) are optional hints; min_contrast the found
-        threshold (rbot.initialize.MIN_BOX_CONTRAST)."""
+    def initialize(self, frame, box, distance=None, rotation=None, n_candidates: int = 4, min_contrast=None):
+        """The pose in `box` (x, y, w, h px) without a pose given; resets there (rbot.initialize)."""
         from .initialize import initialize
 
         return initialize(self, frame, box, distance, rotation, n_candidates, min_contrast=min_contrast)
@@ -205,6 +209,7 @@ class Tracker:
         """Stage times into the result; the velocity (full from halfway between the lost threshold
         and 1, none when lost; kept as it was by a refinement of the same frame) and the last good pose."""
         result.timings_ms = dict(self.timers.ms)
+        self.history.record(result.T_camera_body, result.confidence, same_frame=refine)
         note = getattr(self.recovery, "note", None)
         if note is not None:
             note(result.lost)
@@ -238,11 +243,25 @@ class Tracker:
         forget = getattr(self.recovery, "reset", None)  # a strategy may keep state across lost frames
         if forget is not None:
             forget()
+        self.history.start(T if frame is not None and T[2, 3] > 0 else None)
+        if frame is None:
+            self.history.index = -1
         if frame is not None and T[2, 3] > 0:
             self._initialise_colour_model(frame, T)
             self._last_good = T
             if self.config.motion_prediction:
                 self.motion.update(T, 1.0)
+
+    def correct(self, T_camera_body, frame_index: int, force: bool = False):
+        """A late pose for the earlier frame `frame_index`, motion since kept (rbot.corrections)."""
+        from .corrections import correct
+
+        return correct(self, T_camera_body, frame_index, force)
+
+    @property
+    def frame_index(self) -> int:
+        """Index of the current frame: 0 after reset(frame, pose), +1 per track(); -1 before."""
+        return self.history.index
 
     @property
     def last_good_pose(self):

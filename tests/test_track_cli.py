@@ -131,7 +131,22 @@ def test_track_from_a_box(tmp_path, capsys):
     rows = [json.loads(line) for line in (tmp_path / "out" / "poses.jsonl").read_text().splitlines()]
     errs = [pose_errors(np.array(row["T_camera_body"]), T) for row, T in zip(rows, poses)]
     assert len(rows) == 6 and all(e[0] < 0.02 and e[1] < 5 for e in errs), errs
+    # another system's output: a late pose for frame 1 arriving at frame 3, a box of frame 4, an empty box of 5
+    dets = [{"frame": 1, "available_at": 3, "T_camera_body": poses[1].tolist()}, {"frame": 4, "box": [
+        float(v) for v in box.split(",")]}, {"frame": 5, "box": [5, 5, 90, 70]}]
+    (tmp_path / "dets.jsonl").write_text("\n".join(json.dumps(d) for d in dets) + "\n")
     capsys.readouterr()
+    assert main(base + ["--init-box", box, "--detections", str(tmp_path / "dets.jsonl"), "--out", str(tmp_path / "d")]) == 0
+    assert "frame 5: no body found in the box" in capsys.readouterr().err  # reported; tracking went on
+    rows = [json.loads(line) for line in (tmp_path / "d" / "poses.jsonl").read_text().splitlines()]
+    errs = [pose_errors(np.array(row["T_camera_body"]), T) for row, T in zip(rows, poses)]
+    assert len(rows) == 6 and all(e[0] < 0.02 and e[1] < 5 for e in errs), errs
+    for bad, msg in (("{not json", "not JSON"), ('{"frame": 1}', "either"), ('{"frame": -1, "box": [1, 2, 3, 4]}', "frame"),
+                     ('{"frame": 2, "available_at": 1, "box": [1, 2, 30, 40]}', "available_at"),
+                     ('{"frame": 1, "box": [1, 2]}', "x, y, w, h"), ('{"frame": 1, "T_camera_body": [[1]]}', "4x4")):
+        (tmp_path / "bad.jsonl").write_text(bad + "\n")
+        assert main(base + ["--init-box", box, "--detections", str(tmp_path / "bad.jsonl"), "--out", str(tmp_path / "b")]) == 1
+        assert msg in capsys.readouterr().err, bad
     assert main(base + ["--init-box", "5,5,90,70", "--out", str(tmp_path / "empty")]) == 1
     assert "no body found in --init-box" in capsys.readouterr().err
     assert not (tmp_path / "empty" / "poses.jsonl").exists()  # nothing half-written

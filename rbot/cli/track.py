@@ -20,6 +20,10 @@ def add_parser(sub):
                         "searches for the pose in it (Tracker.initialize)")
     p.add_argument("--init-distance", type=float, default=None,
                    help="with --init-box: the body's approximate distance from the camera (m)")
+    p.add_argument("--detections", default=None, metavar="FILE",
+                   help="one body: another system's output as JSON lines {\"frame\": i, \"T_camera_body\": 4x4} or "
+                        "{\"frame\": i, \"box\": [x, y, w, h]}, with an optional \"available_at\": j >= i (the frame "
+                        "at which it arrives; default i); poses are late corrections, boxes restart the body")
     p.add_argument("--pose-unit", default="m", help="unit of translations in text pose files")
     p.add_argument("--out", default="rbot_track_out", help="output folder (poses.jsonl)")
     p.add_argument("--overlay", default=None, help="write an overlay video (e.g. out.mp4)")
@@ -38,6 +42,71 @@ def add_parser(sub):
     p.add_argument("--n-divides", type=int, default=4, help="template views: 10 * 4^n + 2 (cached on disk)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
+
+
+def read_detections(path) -> dict:
+    """{available_at: [detection, ...]} from a JSON-lines file of {"frame": i, "T_camera_body": 4x4}
+    or {"frame": i, "box": [x, y, w, h]} (optional "available_at": j >= i); every line checked."""
+    import json
+
+    import numpy as np
+
+    from ..errors import InputError
+    from ..geometry import check_pose
+    from ..io import read_text
+
+    out = {}
+    for n, line in enumerate(read_text(path, "detections file").splitlines(), 1):
+        if not line.strip():
+            continue
+        where = f"{path} line {n}"
+        try:
+            d = json.loads(line)
+        except json.JSONDecodeError as e:
+            raise InputError(f"{where}: not JSON ({e.msg})") from None
+        if not isinstance(d, dict) or not isinstance(d.get("frame"), int) or isinstance(d.get("frame"), bool) or d["frame"] < 0:
+            raise InputError(f"{where}: needs \"frame\": a frame number >= 0")
+        at = d.get("available_at", d["frame"])
+        if isinstance(at, bool) or not isinstance(at, int) or at < d["frame"]:
+            raise InputError(f"{where}: \"available_at\" must be a frame number >= \"frame\" ({d['frame']})")
+        if ("T_camera_body" in d) == ("box" in d):
+            raise InputError(f"{where}: give either \"T_camera_body\" (4x4, metres) or \"box\" ([x, y, w, h] px)")
+        if "T_camera_body" in d:
+            det = ("pose", d["frame"], check_pose(np.asarray(d["T_camera_body"], dtype=float) if isinstance(
+                d["T_camera_body"], list) else d["T_camera_body"], f"{where} T_camera_body"))
+        else:
+            b = d["box"]
+            if not isinstance(b, list) or len(b) != 4:
+                raise InputError(f"{where}: \"box\" must be [x, y, w, h] in pixels")
+            det = ("box", d["frame"], _parse_box(",".join(str(v) for v in b)))
+        out.setdefault(at, []).append(det)
+    return out
+
+
+def _apply_detection(tracker, frame, det, i, results):
+    """A pose: a late correction of its frame; a box of this frame: a restart in it."""
+    import sys
+
+    kind, k, value = det
+    if kind == "pose":
+        c = tracker.correct(value, k)
+        if not c.applied:
+            print(f"rbot track: frame {i}: correction for frame {k} not applied: {c.reason}", file=sys.stderr)
+            return results
+        return [tracker.refine(frame, c.T_camera_body)]
+    if k != i:
+        print(f"rbot track: frame {i}: a box for frame {k} arrived late; boxes restart only the frame they are for",
+              file=sys.stderr)
+        return results
+    from ..tracker import Tracker
+
+    search = Tracker(tracker.templates, tracker.intrinsics, tracker.config)  # the running track stays intact
+    r = search.initialize(frame, value)
+    if not r.found:
+        print(f"rbot track: frame {i}: no body found in the box {value}; tracking continues", file=sys.stderr)
+        return results
+    tracker.reset(frame, r.T_camera_body)
+    return [tracker.refine(frame, r.T_camera_body)]
 
 
 def _parse_box(text):
@@ -102,6 +171,11 @@ def run(args) -> int:
         raise InputError(f"got {len(args.mesh)} --mesh and {len(args.init_pose)} --init-pose: give one pose per mesh")
     if args.init_distance is not None and (box is None or not args.init_distance > 0):
         raise InputError("--init-distance is the body's distance (m, > 0) for --init-box")
+    detections = {}
+    if args.detections is not None:
+        if len(args.mesh) != 1:
+            raise InputError("--detections feeds one body: give one --mesh")
+        detections = read_detections(args.detections)
     if args.source is None and args.camera_index is None:
         raise InputError("give a video file or image folder, or --camera-index N")
     if args.source is not None and args.camera_index is not None:
@@ -110,7 +184,7 @@ def run(args) -> int:
         raise InputError(f"--max-frames must be >= 1, got {args.max_frames}")
     if args.source is not None and not Path(args.source).exists():
         raise InputError(f"no such video file or image folder: {args.source}")
-    inputs = [args.source, args.camera, *args.mesh, *(args.init_pose or [])]
+    inputs = [args.source, args.camera, *args.mesh, *(args.init_pose or []), args.detections]
     out = check_output_dir(args.out, inputs=inputs, what="--out folder")  # refuses the input image folder too
     log_path = check_output_file(out / "poses.jsonl", inputs=inputs, what="pose log")
     if args.overlay:
@@ -167,6 +241,8 @@ def run(args) -> int:
                         results = [tracker.refine(frame, poses[0])]
                     else:
                         results = [tracker.track(frame, poses[0])]
+                    for det in detections.get(i, []):  # what another system delivers at this frame
+                        results = _apply_detection(tracker, frame, det, i, results)
                 else:
                     if i == 0:
                         tracker.reset(frame, poses)

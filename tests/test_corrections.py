@@ -1,0 +1,93 @@
+"""issue 14: late corrections from another system (Tracker.correct, rbot.corrections)."""
+import numpy as np
+import pytest
+
+from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
+from rbot.bench.metrics import pose_errors
+from rbot.config import TRACK_DEFAULTS
+from rbot.corrections import HISTORY, PoseHistory
+from rbot.errors import InputError
+from rbot.geometry import exp_se3
+from conftest import requires_render
+
+CAM = RBOT_INTRINSICS
+
+
+def test_history_keeps_the_motion_since_the_corrected_frame():
+    """A correction for frame k moves every pose since k by T_c T_k^-1: the motion tracked since k is kept."""
+    h = PoseHistory(maxlen=5)
+    T0 = np.eye(4)
+    T0[2, 3] = 0.6
+    h.start(T0)
+    step = exp_se3(np.array([0.01, 0.02, 0.0, 0.002, 0.0, 0.001]))
+    T = T0
+    for _ in range(7):  # frames 1..7; only 3..7 are kept
+        T = T @ step
+        h.record(T, 0.9, same_frame=False)
+    assert h.index == 7 and [i for i, _, _ in h.frames] == [3, 4, 5, 6, 7] and h.at(2) is None
+    T3 = h.at(3)[0]
+    Tc = exp_se3(np.array([0.0, 0.0, 0.05, 0.01, 0.0, 0.0])) @ T3  # the truth at frame 3 per the other system
+    h.shift(3, Tc @ np.linalg.inv(T3))
+    assert np.allclose(h.at(3)[0], Tc)
+    assert np.allclose(np.linalg.inv(h.at(3)[0]) @ h.at(7)[0], np.linalg.inv(T3) @ T)  # same motion 3 -> 7
+    h.record(T, 0.5, same_frame=True)  # a refinement replaces the current frame's entry
+    assert [i for i, _, _ in h.frames][-1] == 7 and len(h.frames) == 5
+
+
+@requires_render
+def test_correct_applies_reports_and_refuses(scene):
+    _, t, T, img = scene
+    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS))
+    r = tr.correct(T, 0)
+    assert not r.applied and "not been reset" in r.reason
+    tr.reset(img, T)
+    assert tr.frame_index == 0
+    P = T
+    for _ in range(3):
+        P = tr.track(img, P).T_camera_body
+    assert tr.frame_index == 3
+    # a small correction of frame 1 is applied; the current pose moves by the same amount
+    Tc = T.copy()
+    Tc[0, 3] += 0.01
+    r = tr.correct(Tc, 1)
+    assert r.applied and r.reason == "" and abs(r.disagreement_m - pose_errors(Tc, tr.history.at(1)[0])[0]) < 0.011
+    assert np.allclose(r.T_camera_body[:3, 3] - P[:3, 3], [0.01, 0, 0], atol=2e-3)
+    # a confident track is not overruled by a correction 10 cm off: reported, not applied
+    far = T.copy()
+    far[0, 3] += 0.10
+    r = tr.correct(far, 2)
+    assert not r.applied and "disagrees with a confident track" in r.reason and r.disagreement_m > 0.09
+    assert tr.correct(far, 2, force=True).applied
+    # future frames, frames older than the history, bad arguments
+    assert "future" in tr.correct(T, 9).reason
+    for _ in range(HISTORY + 2):
+        tr.history.record(T, 0.9, same_frame=False)
+    r = tr.correct(T, 1)
+    assert not r.applied and "older than" in r.reason and r.T_camera_body is not None
+    for bad in (1.5, "3", True, None):
+        with pytest.raises(InputError, match="frame_index"):
+            tr.correct(T, bad)
+    with pytest.raises(InputError):
+        tr.correct(np.eye(3), 1)
+
+
+@requires_render
+def test_a_late_correction_brings_a_lost_track_back(scene):
+    """The drill jumps 15 cm while the tracker looks elsewhere: tracking alone does not follow
+    (plain, no recovery); a correction with the truth for the frame 2 frames back brings it back."""
+    from conftest import render_over_photo
+
+    body, t, T, img = scene
+    T2 = T.copy()
+    T2[:3, 3] += [0.15, 0.05, 0.0]
+    img2 = render_over_photo([body], [T2])
+    tr = Tracker(t, CAM, TrackerConfig())
+    tr.reset(img, T)
+    P = T
+    for _ in range(4):
+        P = tr.track(img2, P).T_camera_body
+    assert pose_errors(P, T2)[0] > 0.05
+    r = tr.correct(T2, tr.frame_index - 2, force=True)  # the body has not moved since that frame
+    assert r.applied
+    P = tr.track(img2, r.T_camera_body).T_camera_body
+    assert pose_errors(P, T2)[0] < 0.005
