@@ -82,7 +82,8 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
     the risk of taking an empty box for the body)."""
     frame = tracker.prepare_frame(frame)
     box = check_box(box, tracker.intrinsics)
-    if distance is not None and not (isinstance(distance, (int, float)) and np.isfinite(distance) and distance > 0):
+    if distance is not None and (isinstance(distance, bool) or not isinstance(distance, (int, float))
+                                 or not np.isfinite(distance) or distance <= 0):
         raise InputError(f"distance must be a positive number of metres, got {distance!r}")
     model = box_colour_model(frame, box, tracker.config.n_bins)
     if model is None:

@@ -105,6 +105,7 @@ def colour_candidates(histograms, frame, max_candidates: int = 3, step: int = 4,
 
 
 def grown(box, factor: float) -> tuple:
+    """The box (x, y, w, h px) scaled by `factor` about its centre."""
     x, y, w, h = box
     return (x - 0.5 * (factor - 1) * w, y - 0.5 * (factor - 1) * h, factor * w, factor * h)
 

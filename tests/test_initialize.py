@@ -66,7 +66,7 @@ def test_bad_initialize_arguments(templates_cache):
     for box, msg in (((1, 2, 3), "x, y, w, h"), ((10, 10, 2, 2), "at least 4"), ((900, 10, 20, 20), "outside")):
         with pytest.raises(InputError, match=msg):
             tr.initialize(img, box)
-    for d in (-1.0, 0.0, float("nan"), "1"):
+    for d in (-1.0, 0.0, float("nan"), "1", True):
         with pytest.raises(InputError, match="distance"):
             tr.initialize(img, (100, 100, 80, 80), distance=d)
     with pytest.raises(InputError, match="uint8"):

@@ -121,10 +121,13 @@ def test_track_from_a_box(tmp_path, capsys):
     for i, T in enumerate(poses):
         write_frame(tmp_path / "frames" / f"{i:03d}.png", r.render([T], background=bg.frame(i), masks=False).rgb)
     write_camera_file(tmp_path / "cam.json", RCAM)
-    p = Projection(cached_templates(body, TemplateConfig(n_divides=3)), poses[0], 200, RCAM)
-    c = p.center[p.ok]
-    x, y, w, h = c[:, 0].min(), c[:, 1].min(), np.ptp(c[:, 0]), np.ptp(c[:, 1])
-    box = f"{x - 0.05 * w:.1f},{y - 0.05 * h:.1f},{1.1 * w:.1f},{1.1 * h:.1f}"
+    def true_box(T):  # the projected contour's box, grown by 10 %
+        p = Projection(cached_templates(body, TemplateConfig(n_divides=3)), T, 200, RCAM)
+        c = p.center[p.ok]
+        x, y, w, h = c[:, 0].min(), c[:, 1].min(), np.ptp(c[:, 0]), np.ptp(c[:, 1])
+        return [round(float(v), 1) for v in (x - 0.05 * w, y - 0.05 * h, 1.1 * w, 1.1 * h)]
+
+    box = ",".join(str(v) for v in true_box(poses[0]))
     base = ["track", str(tmp_path / "frames"), "--mesh", str(MESHES / "drill.obj"), "--camera",
             str(tmp_path / "cam.json"), "--n-divides", "3", "--quiet"]
     assert main(base + ["--init-box", box, "--out", str(tmp_path / "out")]) == 0
@@ -132,12 +135,14 @@ def test_track_from_a_box(tmp_path, capsys):
     errs = [pose_errors(np.array(row["T_camera_body"]), T) for row, T in zip(rows, poses)]
     assert len(rows) == 6 and all(e[0] < 0.02 and e[1] < 5 for e in errs), errs
     # another system's output: a late pose for frame 1 arriving at frame 3, a box of frame 4, an empty box of 5
-    dets = [{"frame": 1, "available_at": 3, "T_camera_body": poses[1].tolist()}, {"frame": 4, "box": [
-        float(v) for v in box.split(",")]}, {"frame": 5, "box": [5, 5, 90, 70]}]
+    dets = [{"frame": 1, "available_at": 3, "T_camera_body": poses[1].tolist()}, {"frame": 4, "box": true_box(poses[4])}, {"frame": 5, "box": [5, 5, 90, 70]},
+        {"frame": 2, "available_at": 5, "T_camera_body": poses[2].tolist()}]  # older than the restart at 4
     (tmp_path / "dets.jsonl").write_text("\n".join(json.dumps(d) for d in dets) + "\n")
     capsys.readouterr()
     assert main(base + ["--init-box", box, "--detections", str(tmp_path / "dets.jsonl"), "--out", str(tmp_path / "d")]) == 0
-    assert "frame 5: no body found in the box" in capsys.readouterr().err  # reported; tracking went on
+    err = capsys.readouterr().err
+    assert "frame 5: no body found in the box" in err  # reported; tracking went on
+    assert "correction for frame 2 not applied: it is older than the restart at frame 4" in err
     rows = [json.loads(line) for line in (tmp_path / "d" / "poses.jsonl").read_text().splitlines()]
     errs = [pose_errors(np.array(row["T_camera_body"]), T) for row, T in zip(rows, poses)]
     assert len(rows) == 6 and all(e[0] < 0.02 and e[1] < 5 for e in errs), errs

@@ -83,30 +83,32 @@ def read_detections(path) -> dict:
     return out
 
 
-def _apply_detection(tracker, frame, det, i, results):
-    """A pose: a late correction of its frame; a box of this frame: a restart in it."""
+def _apply_detection(tracker, frame, det, i, results, restart):
+    """A pose: a late correction of its frame; a box of this frame: a restart in it. restart: the
+    stream frame that is the tracker's frame 0. Returns (results, restart)."""
     import sys
 
     kind, k, value = det
     if kind == "pose":
-        c = tracker.correct(value, k)
-        if not c.applied:
-            print(f"rbot track: frame {i}: correction for frame {k} not applied: {c.reason}", file=sys.stderr)
-            return results
-        return [tracker.refine(frame, c.T_camera_body)]
+        c = tracker.correct(value, k - restart) if k >= restart else None
+        if c is None or not c.applied:
+            why = c.reason if c is not None else f"it is older than the restart at frame {restart}"
+            print(f"rbot track: frame {i}: correction for frame {k} not applied: {why}", file=sys.stderr)
+            return results, restart
+        return [tracker.refine(frame, c.T_camera_body)], restart
     if k != i:
         print(f"rbot track: frame {i}: a box for frame {k} arrived late; boxes restart only the frame they are for",
               file=sys.stderr)
-        return results
+        return results, restart
     from ..tracker import Tracker
 
     search = Tracker(tracker.templates, tracker.intrinsics, tracker.config)  # the running track stays intact
     r = search.initialize(frame, value)
     if not r.found:
         print(f"rbot track: frame {i}: no body found in the box {value}; tracking continues", file=sys.stderr)
-        return results
+        return results, restart
     tracker.reset(frame, r.T_camera_body)
-    return [tracker.refine(frame, r.T_camera_body)]
+    return [tracker.refine(frame, r.T_camera_body)], i
 
 
 def _parse_box(text):
@@ -222,6 +224,7 @@ def run(args) -> int:
 
         bar = tqdm(total=len(source) or None, desc="track", unit="frame")
     n = 0
+    restart = 0  # the stream frame of the tracker's frame 0 (moved by a restart from a detection box)
     t_track = 0.0
     try:
         with atomic_path(log_path) as tmp_log, open(tmp_log, "w") as log:
@@ -242,7 +245,7 @@ def run(args) -> int:
                     else:
                         results = [tracker.track(frame, poses[0])]
                     for det in detections.get(i, []):  # what another system delivers at this frame
-                        results = _apply_detection(tracker, frame, det, i, results)
+                        results, restart = _apply_detection(tracker, frame, det, i, results, restart)
                 else:
                     if i == 0:
                         tracker.reset(frame, poses)
