@@ -31,6 +31,10 @@ CONFIGS = {
                                                             global_search=True),
     "+ normalised confidence, 16 bins, reference separability": dict(PR, normalised_confidence=True, n_bins=16,
                                                                      reference_separability=True),
+    "defaults, 10 correspondence iterations": dict(PR, normalised_confidence=True, n_bins=16,
+                                                   reference_separability=True, n_corr_iterations=10),
+    "defaults, scales 7 5 2 2 1": dict(PR, normalised_confidence=True, n_bins=16, reference_separability=True,
+                                       scales=(7, 5, 2, 2, 1)),
     "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(
         PR, normalised_confidence=True, n_bins=16, reference_separability=True, lost_threshold=0.6),
 }
