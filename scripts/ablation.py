@@ -35,6 +35,9 @@ CONFIGS = {
                                                    reference_separability=True, n_corr_iterations=10),
     "defaults, scales 7 5 2 2 1": dict(PR, normalised_confidence=True, n_bins=16, reference_separability=True,
                                        scales=(7, 5, 2, 2, 1)),
+    "defaults, scales 7 5 2 2 1, 10 correspondence iterations": dict(
+        PR, normalised_confidence=True, n_bins=16, reference_separability=True, scales=(7, 5, 2, 2, 1),
+        n_corr_iterations=10),
     "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(
         PR, normalised_confidence=True, n_bins=16, reference_separability=True, lost_threshold=0.6),
 }
