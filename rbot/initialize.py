@@ -13,14 +13,15 @@ symmetry the silhouette cannot tell apart), the result says so (`ambiguous`) and
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import InputError
-from .geometry import rotation_angle
+from .geometry import check_rotation, rotation_angle
 from .histograms import ColorHistograms
-from .pose_search import Candidate, PoseSearch, check_box, hypotheses_in_box
+from .pose_search import Candidate, PoseSearch, check_box
 
 #: The pose search from a box: a finer grid than re-detection's (162 directions x 12 in-plane angles,
 #: ~15 deg and 30 deg apart), and depths 0.95 / 1.05 / 1.15 x the one that fills the box (boxes from
@@ -43,7 +44,8 @@ class InitResult:
     """found: a pose was found (see MIN_BOX_CONTRAST and the lost threshold);
     T_camera_body: the best candidate (None when nothing was found); confidence of it (under the
     colour model learnt there); candidates: every refined candidate, best first; ambiguous: another
-    candidate is nearly as confident and a different pose; box_separability: how well the box's
+    candidate is nearly as confident and a different pose (those candidates: alternatives);
+    box_separability: how well the box's
     own colour model separates; box_confidence: the best candidate's confidence under it."""
 
     found: bool
@@ -51,6 +53,7 @@ class InitResult:
     confidence: float
     candidates: list = field(default_factory=list)
     ambiguous: bool = False
+    alternatives: list = field(default_factory=list)
     box_separability: float = 0.0
     box_confidence: float = 0.0
 
@@ -73,6 +76,18 @@ def box_colour_model(frame, box, n_bins: int) -> ColorHistograms | None:
     return hist if hist.initialized else None
 
 
+@contextmanager
+def _colour_model(tracker, histograms):
+    """The tracker scores with `histograms` (its confidence normalised by their separability) inside
+    the block, with its own colour model again after it."""
+    saved = tracker.histograms, tracker._separability_ref
+    tracker.histograms, tracker._separability_ref = histograms, histograms.separability()
+    try:
+        yield
+    finally:
+        tracker.histograms, tracker._separability_ref = saved
+
+
 def initialize(tracker, frame, box, distance: float | None = None, rotation=None, n_candidates: int = 4,
                search: PoseSearch | None = None, min_contrast: float | None = None) -> InitResult:
     """Find the body in `box` (x, y, w, h px) of `frame` without a pose; see the module docstring.
@@ -89,33 +104,18 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
     if model is None:
         raise InputError(f"box {box} leaves no pixel inside or around it in the image")
     search = search or PoseSearch(tracker, **INIT_SEARCH)
-    Ts = search.hypotheses(box, distance)
-    if distance is not None:  # the depth from the box size, replaced by the given distance
-        Ts[:, :3, 3] *= (distance / np.maximum(Ts[:, 2, 3], 1e-6))[:, None]
-    if rotation is not None:
-        from .geometry import check_rotation
-
-        R = check_rotation(rotation, "rotation")[None]
-        first = hypotheses_in_box(tracker.templates, R, box, tracker.intrinsics, depth_hint=distance)
-        if distance is not None:
-            first[:, :3, 3] *= distance / max(first[0, 2, 3], 1e-6)
-        Ts = np.concatenate([first, Ts])
-    saved = tracker.histograms, tracker._separability_ref
-    tracker.histograms, tracker._separability_ref = model, model.separability()
-    try:
+    first = None if rotation is None else check_rotation(rotation, "rotation")[None]
+    Ts = search.hypotheses(box, depth=distance, first=first)
+    with _colour_model(tracker, model):
         found = search.search(frame, box, Ts, n_candidates=n_candidates)
-    finally:
-        tracker.histograms, tracker._separability_ref = saved
     judged = []
     for c in found:  # as it would track: a colour model learnt at the candidate
         tracker.reset(frame, c.T_camera_body, _prepared=True)
         T, n = tracker.iterate(frame, c.T_camera_body, range(tracker.config.n_corr_iterations))
         r, p = tracker.evaluate(frame, T, T, n)
         if p is not None:
-            own = tracker.histograms, tracker._separability_ref
-            tracker.histograms, tracker._separability_ref = model, model.separability()
-            in_box = tracker.evaluate(frame, p, p, 0)[0].confidence  # the refined pose under the box's colours
-            tracker.histograms, tracker._separability_ref = own
+            with _colour_model(tracker, model):
+                in_box = tracker.evaluate(frame, p, p, 0)[0].confidence  # the refined pose under the box's colours
             judged.append((Candidate(p, r.confidence, r.n_valid_lines), in_box))
     judged.sort(key=lambda j: -j[0].confidence)
     box_sep = model.separability()
@@ -124,11 +124,11 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
         return InitResult(False, None, 0.0, [], box_separability=box_sep)
     best, best_box = judged[0]
     tracker.reset(frame, best.T_camera_body, _prepared=True)
-    ambiguous = any(best.confidence - c.confidence <= AMBIGUOUS_CONFIDENCE and np.degrees(
-        rotation_angle(best.T_camera_body[:3, :3].T @ c.T_camera_body[:3, :3])) > AMBIGUOUS_DEG for c, _ in judged[1:])
+    alternatives = [c for c, _ in judged[1:] if best.confidence - c.confidence <= AMBIGUOUS_CONFIDENCE and np.degrees(
+        rotation_angle(best.T_camera_body[:3, :3].T @ c.T_camera_body[:3, :3])) > AMBIGUOUS_DEG]
     threshold = MIN_BOX_CONTRAST if min_contrast is None else float(min_contrast)
     ok = best.confidence >= tracker.config.lost_threshold and best_box * box_sep >= threshold
     if not ok:
         tracker.reset()
-    return InitResult(ok, best.T_camera_body if ok else None, best.confidence, [c for c, _ in judged], ambiguous,
-                      box_separability=box_sep, box_confidence=best_box)
+    return InitResult(ok, best.T_camera_body if ok else None, best.confidence, [c for c, _ in judged],
+                      bool(alternatives), alternatives, box_sep, best_box)

@@ -49,7 +49,7 @@ def check_box(box, intrinsics) -> tuple:
 
 
 def hypotheses_in_box(templates, R: np.ndarray, box, intrinsics, depth_scales=(1.0,), n_iterations: int = 3,
-                      depth_hint: float | None = None, n_points: int = 128) -> np.ndarray:
+                      depth_hint: float | None = None, n_points: int = 128, depth: float | None = None) -> np.ndarray:
     """(K * len(depth_scales), 4, 4) poses, one per rotation R (K, 3, 3) and depth scale: the body on
     the line of sight through the box centre, at the depth at which the projected contour of the
     template view seen from there fills the box (its bounding box's size matched in perspective by a
@@ -57,7 +57,12 @@ def hypotheses_in_box(templates, R: np.ndarray, box, intrinsics, depth_scales=(1
     A box side on the image border is taken as cut by it: the size comes from the other axis and
     the position from the opposite side; a box cut on both axes needs depth_hint (metres). The
     extent is that of the view's first n_points contour points (a random subset; 128 of 200 cost
-    two thirds and find the same poses in rbot's re-detection scenes, 64 missed a cut body)."""
+    two thirds and find the same poses in rbot's re-detection scenes, 64 missed a cut body).
+    depth (m): a known distance; each pose is moved along its line of sight to it after the
+    position is matched, once (depth_scales would only repeat the same poses)."""
+    if depth is not None:
+        depth_hint = depth if depth_hint is None else depth_hint
+        depth_scales = (1.0,)
     x, y, w, h = box
     cam = intrinsics
     cut = (x <= 0.5, y <= 0.5, x + w >= cam.width - 0.5, y + h >= cam.height - 0.5)  # left, top, right, bottom
@@ -90,6 +95,8 @@ def hypotheses_in_box(templates, R: np.ndarray, box, intrinsics, depth_scales=(1
         dv = _shift(lo_v, hi_v, y, y + h, cut[1], cut[3])
         t[:, 0] += du * t[:, 2] / cam.fx
         t[:, 1] += dv * t[:, 2] / cam.fy
+    if depth is not None:
+        t *= (depth / np.maximum(t[:, 2], 1e-6))[:, None]
     out = []
     for scale in depth_scales:
         T = np.tile(np.eye(4), (len(R), 1, 1))
@@ -137,9 +144,14 @@ class PoseSearch:
         self.refine = refine
         self.depth_scales = tuple(depth_scales)
 
-    def hypotheses(self, box, depth_hint=None) -> np.ndarray:
-        return hypotheses_in_box(self.tracker.templates, self.R, box, self.tracker.intrinsics, self.depth_scales,
-                                 depth_hint=depth_hint)
+    def hypotheses(self, box, depth_hint=None, depth=None, first=None) -> np.ndarray:
+        """Poses of the rotation grid in `box` (hypotheses_in_box); first (K, 3, 3): rotations tried
+        before the grid (a last good or a given rotation), at the depth that fills the box."""
+        t, cam = self.tracker.templates, self.tracker.intrinsics
+        Ts = hypotheses_in_box(t, self.R, box, cam, self.depth_scales, depth_hint=depth_hint, depth=depth)
+        if first is None:
+            return Ts
+        return np.concatenate([hypotheses_in_box(t, first, box, cam, depth_hint=depth_hint, depth=depth), Ts])
 
     def prescore(self, frame, Ts) -> np.ndarray:
         """(K,) cheap scores of the poses Ts (contrast of a few coarse lines; 0 with too few lines)."""

@@ -124,7 +124,7 @@ class GlobalSearch:
         self._turn = 0
 
     def search(self, tracker, frame, T_given, result, T_final):
-        from .pose_search import PoseSearch, hypotheses_in_box
+        from .pose_search import PoseSearch
         from .tracker import TrackResult
 
         if self._search is None or self._search.tracker is not tracker:
@@ -136,10 +136,8 @@ class GlobalSearch:
         self._turn += 1
         T_good = tracker.last_good_pose
         hint = None if T_good is None else T_good[2, 3]
-        Ts = self._search.hypotheses(box, hint)
-        if T_good is not None:  # the last good rotation first: a body that comes back as it left
-            R = T_good[:3, :3][None]
-            Ts = np.concatenate([hypotheses_in_box(tracker.templates, R, box, tracker.intrinsics, depth_hint=hint), Ts])
+        # the last good rotation first: a body that comes back as it left
+        Ts = self._search.hypotheses(box, hint, first=None if T_good is None else T_good[:3, :3][None])
         if T_good is not None:  # a body does not come back at 3x or a third of the distance it left at
             z = Ts[:, 2, 3]
             Ts = Ts[(z > 0.5 * T_good[2, 3]) & (z < 2.0 * T_good[2, 3])]

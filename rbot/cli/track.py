@@ -49,8 +49,6 @@ def read_detections(path) -> dict:
     or {"frame": i, "box": [x, y, w, h]} (optional "available_at": j >= i); every line checked."""
     import json
 
-    import numpy as np
-
     from ..errors import InputError
     from ..geometry import check_pose
     from ..io import read_text
@@ -72,13 +70,12 @@ def read_detections(path) -> dict:
         if ("T_camera_body" in d) == ("box" in d):
             raise InputError(f"{where}: give either \"T_camera_body\" (4x4, metres) or \"box\" ([x, y, w, h] px)")
         if "T_camera_body" in d:
-            det = ("pose", d["frame"], check_pose(np.asarray(d["T_camera_body"], dtype=float) if isinstance(
-                d["T_camera_body"], list) else d["T_camera_body"], f"{where} T_camera_body"))
+            det = ("pose", d["frame"], check_pose(d["T_camera_body"], f"{where} T_camera_body"))
         else:
             b = d["box"]
             if not isinstance(b, list) or len(b) != 4:
                 raise InputError(f"{where}: \"box\" must be [x, y, w, h] in pixels")
-            det = ("box", d["frame"], _parse_box(",".join(str(v) for v in b)))
+            det = ("box", d["frame"], _parse_box(b))
         out.setdefault(at, []).append(det)
     return out
 
@@ -112,11 +109,12 @@ def _apply_detection(tracker, frame, det, i, results, restart):
 
 
 def _parse_box(text):
+    """(x, y, w, h) from 'X,Y,W,H' or a list of four numbers."""
     from ..errors import InputError
 
     try:
-        box = tuple(float(v) for v in str(text).replace(" ", "").split(","))
-    except ValueError:
+        box = tuple(float(v) for v in (text if isinstance(text, list) else str(text).replace(" ", "").split(",")))
+    except (TypeError, ValueError):
         box = ()
     if len(box) != 4:
         raise InputError(f"--init-box {text!r}: expected X,Y,W,H in pixels (corner, then size), e.g. 210,140,180,160")
@@ -127,10 +125,7 @@ def _initialize(tracker, frame, box, distance):
     """The first pose from the box; a clear error when nothing is found, a warning when ambiguous."""
     import sys
 
-    import numpy as np
-
     from ..errors import InputError
-    from ..geometry import rotation_angle
 
     r = tracker.initialize(frame, box, distance)
     if not r.found:
@@ -138,10 +133,8 @@ def _initialize(tracker, frame, box, distance):
                          f"{r.box_confidence * r.box_separability:.2f} under the box's colours); check the box "
                          "(x, y, w, h in pixels of the first frame), give --init-distance, or --init-pose")
     if r.ambiguous:
-        best = r.T_camera_body
-        others = [c for c in r.candidates[1:] if np.degrees(rotation_angle(best[:3, :3].T @ c.T_camera_body[:3, :3])) > 15]
-        print(f"rbot track: warning: the box leaves {1 + len(others)} poses nearly equally likely (confidence "
-              + ", ".join(f"{c.confidence:.2f}" for c in [r.candidates[0]] + others)
+        print(f"rbot track: warning: the box leaves {1 + len(r.alternatives)} poses nearly equally likely (confidence "
+              + ", ".join(f"{c.confidence:.2f}" for c in [r.candidates[0]] + r.alternatives)
               + "); tracking the first; give --init-pose if it is the wrong one", file=sys.stderr)
     return r.T_camera_body
 
