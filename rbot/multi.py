@@ -43,7 +43,6 @@ class MultiTracker:
                 raise InputError(f"templates of {t.body_name!r} were made for another mesh than body {b.name!r}")
         self.intrinsics = intrinsics
         self.depth_cell_px = int(depth_cell_px)
-        self._poses = [None] * len(bodies)
         meshes = [b.merged_mesh() for b in self.bodies]
         self._meshes = [(np.ascontiguousarray(m.vertices, dtype=np.float64), np.ascontiguousarray(m.faces, dtype=np.int64))
                         for m in meshes]
@@ -106,7 +105,6 @@ class MultiTracker:
         T0 = [check_pose(T, f"poses[{k}]") for k, T in enumerate(poses)]
         start = [tr.motion.predict(T) if tr.config.motion_prediction and not _refine else T
                  for tr, T in zip(self.trackers, T0)]
-        self._poses = list(start)
         results = [None] * self.n_bodies
         for k, tr in enumerate(self.trackers):
             tr.timers.clear()
@@ -120,8 +118,8 @@ class MultiTracker:
             for k in active:
                 tr = self.trackers[k]
                 tr.occlusion = maps[k]
-                self._poses[k], n = tr.iterate(frame, start[k], range(tr.config.n_corr_iterations))
-                results[k], T_final = tr.evaluate(frame, T0[k], self._poses[k], n)
+                T, n = tr.iterate(frame, start[k], range(tr.config.n_corr_iterations))
+                results[k], T_final = tr.evaluate(frame, T0[k], T, n)
                 if T_final is not None:
                     tr.update_colour_model(frame, T_final)
         finally:

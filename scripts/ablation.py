@@ -16,9 +16,12 @@ import numpy as np
 from rbot.bench.protocol import evaluate
 from rbot.bench.report import IOU_WRONG, loss_counts
 from rbot.cli import make_tracker_factory
+from rbot.config import TRACK_DEFAULTS
 from rbot.cli.evaluate import make_scorer_factory, parse_symmetry
 
 PR = dict(motion_prediction=True, recovery=True)
+# "defaults" below: rbot track's defaults (rbot.config.TRACK_DEFAULTS: PR, normalised confidence with the
+# reference separability, 16 bins)
 CONFIGS = {
     "plain": {},
     "plain, 16 bins": dict(n_bins=16),
@@ -29,17 +32,13 @@ CONFIGS = {
     "+ normalised confidence, global search": dict(PR, normalised_confidence=True, global_search=True),
     "+ normalised confidence, 16 bins, global search": dict(PR, normalised_confidence=True, n_bins=16,
                                                             global_search=True),
-    "+ normalised confidence, 16 bins, reference separability": dict(PR, normalised_confidence=True, n_bins=16,
-                                                                     reference_separability=True),
-    "defaults, 10 correspondence iterations": dict(PR, normalised_confidence=True, n_bins=16,
-                                                   reference_separability=True, n_corr_iterations=10),
-    "defaults, scales 7 5 2 2 1": dict(PR, normalised_confidence=True, n_bins=16, reference_separability=True,
-                                       scales=(7, 5, 2, 2, 1)),
-    "defaults, scales 7 5 2 2 1, 10 correspondence iterations": dict(
-        PR, normalised_confidence=True, n_bins=16, reference_separability=True, scales=(7, 5, 2, 2, 1),
-        n_corr_iterations=10),
-    "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(
-        PR, normalised_confidence=True, n_bins=16, reference_separability=True, lost_threshold=0.6),
+    "+ normalised confidence, 16 bins, reference separability": dict(TRACK_DEFAULTS),
+    "defaults, 10 correspondence iterations": dict(TRACK_DEFAULTS, n_corr_iterations=10),
+    "defaults, scales 7 5 2 2 1": dict(TRACK_DEFAULTS, scales=(7, 5, 2, 2, 1)),
+    "defaults, scales 7 5 2 2 1, 10 correspondence iterations": dict(TRACK_DEFAULTS, scales=(7, 5, 2, 2, 1),
+                                                                     n_corr_iterations=10),
+    "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(TRACK_DEFAULTS,
+                                                                                     lost_threshold=0.6),
 }
 
 

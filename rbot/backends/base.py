@@ -14,7 +14,8 @@ and inherits score() (view, valid lines and confidence at a final pose, from lin
 confidence(); the compiled backend computes it in one call), score_many() (the same for many
 hypotheses of a pose search), rasterise_depth() (the other bodies' depth image for occlusion,
 rbot.occlusion) and iterations(), the correspondence iterations of one frame; a backend may replace it
-by a fused version when there is no occlusion and no timing (the compiled one does).
+by a fused version when there is no timing (the compiled one does, without occlusion or with an
+rbot.occlusion.OcclusionMap).
 """
 from __future__ import annotations
 
@@ -83,7 +84,7 @@ class Backend:
     def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
         """The correspondence iterations `iterations` (indices) of one frame from pose T; (T, n_steps).
         fused=False asks for the per-iteration path even where a backend has a fused one (the two
-        agree to round-off; the recovery search uses the per-iteration path)."""
+        agree to round-off)."""
         n_steps = 0
         for i in iterations:
             T, n = self.correspondence_iteration(method, histograms, frame, T, i, occlusion, timers)

@@ -42,6 +42,7 @@ class StudyRun:
     protocol: str
     pairs: list       # (object, variant) of the dataset
     key: str = ""
+    format: str = ""  # the dataset's layout (rbot, bcot, bop), found when planning
 
     @property
     def label(self) -> str:
@@ -73,7 +74,7 @@ def plan(roots, axes: dict, base: dict, preset: str, protocols, frame_step: int,
             for p in protocols:
                 spec = dict(preset=preset, config={**base, **ov}, root=str(Path(root).resolve()), protocol=p,
                             frame_step=frame_step, max_frames=max_frames, pairs=pairs)
-                runs.append(StudyRun(ov, str(root), p, pairs, _key(spec)))
+                runs.append(StudyRun(ov, str(root), p, pairs, _key(spec), ds.format))
     return runs
 
 
@@ -181,10 +182,9 @@ def run_study(out_dir, roots, axes: dict, make_factory, base: dict | None = None
     pending = [r for r in runs if r.key not in done]
     tasks, owner = [], []
     for k, r in enumerate(pending):
-        fmt = open_dataset(r.root).format
         factory = make_factory({**base, **r.overrides})
         for o, v in r.pairs:
-            tasks.append(RunTask(str(Path(r.root).resolve()), fmt, o, v, factory, make_scorer, None, frame_step,
+            tasks.append(RunTask(str(Path(r.root).resolve()), r.format, o, v, factory, make_scorer, None, frame_step,
                                  r.protocol == "rbot", max_frames))
             owner.append(k)
     results = {k: {} for k in range(len(pending))}
