@@ -107,7 +107,7 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
     first = None if rotation is None else check_rotation(rotation, "rotation")[None]
     Ts = search.hypotheses(box, depth=distance, first=first)
     with _colour_model(tracker, model):
-        found = search.search(frame, box, Ts, n_candidates=n_candidates)
+        found = search.search(frame, box, Ts, n_candidates=n_candidates, n_first=0 if first is None else 1)
     judged = []
     for c in found:  # as it would track: a colour model learnt at the candidate
         tracker.reset(frame, c.T_camera_body, _prepared=True)

@@ -159,15 +159,17 @@ class PoseSearch:
         contrast, count = tr.backend.score_many(self.method_small, tr.histograms, frame, Ts, self.prescore_scale)
         return np.where(count >= self.method_small.config.min_valid_lines, contrast, 0.0)
 
-    def search(self, frame, box, hypotheses=None, n_candidates: int = 3) -> list:
-        """Candidates in `box` (x, y, w, h px), best first: the best-prescored hypotheses refined with
-        the coarse iterations, the best few finished with the fine iterations and scored as the
-        tracker scores a final pose. Uses the tracker's current colour model."""
+    def search(self, frame, box, hypotheses=None, n_candidates: int = 3, n_first: int = 0) -> list:
+        """Candidates in `box` (x, y, w, h px), best first: the best-prescored hypotheses, and the
+        first n_first of them whatever their prescore (the rotations a caller asked to try first),
+        refined with the coarse iterations, the best few finished with the fine iterations and
+        scored as the tracker scores a final pose. Uses the tracker's current colour model."""
         tr = self.tracker
         cfg = tr.config
         Ts = self.hypotheses(box) if hypotheses is None else hypotheses
         scores = self.prescore(frame, Ts)
         order = np.argsort(-scores, kind="stable")[: self.refine]
+        order = np.concatenate([np.arange(min(n_first, len(Ts))), order[order >= n_first]])
         coarse = range(min(3, cfg.n_corr_iterations))
         refined = []
         for k in order:

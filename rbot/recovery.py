@@ -138,12 +138,17 @@ class GlobalSearch:
         hint = None if T_good is None else T_good[2, 3]
         # the last good rotation first: a body that comes back as it left
         Ts = self._search.hypotheses(box, hint, first=None if T_good is None else T_good[:3, :3][None])
+        n_first = 0
         if T_good is not None:  # a body does not come back at 3x or a third of the distance it left at
             z = Ts[:, 2, 3]
-            Ts = Ts[(z > 0.5 * T_good[2, 3]) & (z < 2.0 * T_good[2, 3])]
+            keep = (z > 0.5 * T_good[2, 3]) & (z < 2.0 * T_good[2, 3])
+            n_first = int(keep[0])
+            Ts = Ts[keep]
             if not len(Ts):
                 return result, T_final
-        cands = self._search.search(frame, box, Ts, n_candidates=2)
+        # the last good rotation is refined whatever its cheap score (it ranked 25th of 335 in a
+        # body cut by the image border, where the box misplaces it by 4.5 cm)
+        cands = self._search.search(frame, box, Ts, n_candidates=2, n_first=n_first)
         if not cands or cands[0].confidence < tracker.config.global_min_confidence:
             return result, T_final
         c = cands[0]

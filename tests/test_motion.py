@@ -130,13 +130,20 @@ def test_a_refinement_of_the_same_frame_is_not_motion(scene):
 
 
 @requires_render
-def test_global_search_finds_a_body_that_jumped_out_of_the_local_reach(scene):
+@pytest.mark.parametrize("template_seed", [0, 1])
+def test_global_search_finds_a_body_that_jumped_out_of_the_local_reach(scene, template_seed):
     """The drill jumps 15 cm across the image: the local search (around the last good pose) cannot
     reach it; the global search finds it from the colour model's foreground regions in the first lost
     frame, flags that frame still lost (a candidate), and the next frame confirms it. The body is cut
     by the image border there (confidence 0.61 at the true pose), so the candidate threshold is
-    lowered from its default 0.85 (which keeps clutter out when the body is gone, docs/results.md)."""
+    lowered from its default 0.85 (which keeps clutter out when the body is gone, docs/results.md).
+    Two samples of contour points: the last good rotation must be refined whatever its cheap score
+    (with seed 1 it ranks 25th of 335 and a search of the best-scored alone ends 14 deg off)."""
     body, t, T, img = scene
+    if template_seed:
+        from rbot import TemplateConfig, generate_templates
+
+        t = generate_templates(body, TemplateConfig(n_divides=t.config.n_divides, seed=template_seed))
     T2 = T.copy()
     T2[:3, 3] += [0.15, 0.05, 0.0]
     img2 = render_over_photo([body], [T2])
