@@ -26,7 +26,7 @@ FORMAT_NAME = "rbot-templates"
 FORMAT_VERSION = 1
 #: Bumped whenever the generation algorithm changes its output for the same config and mesh, so
 #: that caches made by an older rbot are regenerated (load_or_generate) rather than silently reused.
-GENERATOR_REVISION = 2
+GENERATOR_REVISION = 3
 
 @dataclass(frozen=True)
 class TemplateConfig:

@@ -23,15 +23,20 @@ def view_directions(n_divides: int) -> np.ndarray:
 def look_at_rotation(direction: np.ndarray) -> np.ndarray:
     """R_body_camera (3x3, columns = camera x, y, z in the body frame) of a camera at distance along
     `direction` (unit, body frame) looking at the body origin, with DOWN_REFERENCE as image down."""
-    z = -np.asarray(direction, dtype=np.float64)
+    return look_at_rotations(np.asarray(direction, dtype=np.float64)[None])[0]
+
+
+def look_at_rotations(directions: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) look_at_rotation of each row of `directions` (N, 3)."""
+    z = -np.asarray(directions, dtype=np.float64)
     x = np.cross(DOWN_REFERENCE, z)
-    n = np.linalg.norm(x)
-    if n < 1e-6:
-        x = _FALLBACK_X - z * (_FALLBACK_X @ z)
-        n = np.linalg.norm(x)
-    x /= n
+    n = np.linalg.norm(x, axis=1)
+    along = n < 1e-6  # looking along DOWN_REFERENCE: any x perpendicular to z
+    x[along] = _FALLBACK_X - z[along] * (z[along] @ _FALLBACK_X)[:, None]
+    n[along] = np.linalg.norm(x[along], axis=1)
+    x /= n[:, None]
     y = np.cross(z, x)
-    return np.column_stack([x, y, z])
+    return np.stack([x, y, z], axis=2)
 
 
 def view_pose(direction: np.ndarray, radius: float) -> np.ndarray:

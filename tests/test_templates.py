@@ -7,7 +7,7 @@ import trimesh
 from rbot.body import Body
 from rbot.errors import InputError, TemplateFileError
 from rbot import TemplateConfig, Templates, generate_templates, load_or_generate
-from rbot.viewsphere import view_directions, view_pose
+from rbot.viewsphere import look_at_rotation, look_at_rotations, view_directions, view_pose
 from conftest import MESHES
 
 SMALL = TemplateConfig(n_divides=2, n_points=80)
@@ -183,11 +183,78 @@ def test_bad_config(kw):
         TemplateConfig(**kw)
 
 
-@pytest.mark.parametrize("name", ["mug", "drill"])
+@pytest.mark.parametrize("name", ["mug", "drill", "house", "lbracket"])
 def test_bundled_meshes_on_boundary(name):
+    # n_divides=2 has views in the meshes' symmetry planes, where whole rims project onto one line
     body = Body.from_file(MESHES / f"{name}.obj", 1.0)
-    t = generate_templates(body, TemplateConfig(n_divides=1, n_points=100))
+    t = generate_templates(body, TemplateConfig(n_divides=2, n_points=100))
     assert boundary_check(body, t) == 1.0
+
+
+def _view_rays_hit(mesh, direction, radius, focal, uv):
+    """Embree: does the ray from the view camera through view-image points uv (M, 2) hit?"""
+    R = look_at_rotation(direction)
+    d = np.column_stack([uv / focal, np.ones(len(uv))]) @ R.T
+    return mesh.ray.intersects_any(np.tile(direction * radius, (len(d), 1)), d / np.linalg.norm(d, axis=1, keepdims=True))
+
+
+@pytest.mark.parametrize("name", ["lbracket", "mug"])
+def test_silhouette_coverage_matches_ray_casting(name):
+    """The generator's 2-D silhouette says 'covered' exactly where embree hits: at random points and
+    0.05 px either side of contour points, in views inside and outside the symmetry planes."""
+    from rbot._template_kernels import covered
+    from rbot.template_generation import _MeshEdges, _Silhouettes
+
+    body = Body.from_file(MESHES / f"{name}.obj", 1.0)
+    mesh = trimesh.Trimesh(body.vertices, body.faces, process=False)
+    cfg = TemplateConfig(n_divides=2, n_points=50)
+    focal = (cfg.image_size - 20) * cfg.sphere_radius / body.diameter
+    t = generate_templates(body, cfg)
+    dirs = view_directions(2)
+    rng = np.random.default_rng(7)
+    views = [int(np.argmax(dirs @ [1.0, 0.0, 0.0])), int(np.argmax(dirs @ [0.0, 0.0, 1.0]))]
+    views += rng.choice(len(dirs), 4, replace=False).tolist()
+    sil = _Silhouettes(_MeshEdges(body.merged_mesh()), look_at_rotations(dirs[views]), dirs[views] * cfg.sphere_radius,
+                       focal, cfg.image_size / 2)
+    for k, i in enumerate(views):
+        T = view_pose(dirs[i], cfg.sphere_radius)
+        Xc = t.centers[i] @ T[:3, :3].T + T[:3, 3]
+        q = focal * Xc[:, :2] / Xc[:, 2:3]
+        n = (t.normals[i] @ T[:3, :3].T)[:, :2]
+        uv = np.vstack([rng.uniform(-1100, 1100, (3000, 2)), q - 0.05 * n, q + 0.05 * n])
+        got = covered(np.full(len(uv), k), uv, sil.sil)
+        want = _view_rays_hit(mesh, dirs[i], cfg.sphere_radius, focal, uv)
+        assert np.array_equal(got, want), f"view {i}: {np.sum(got != want)} points disagree"
+
+
+def test_distances_match_a_ray_march():
+    """Foreground / background distances against an embree march in 0.25-px steps (mug: the handle
+    gives finite background distances)."""
+    body = Body.from_file(MESHES / "mug.obj", 1.0)
+    mesh = trimesh.Trimesh(body.vertices, body.faces, process=False)
+    cfg = TemplateConfig(n_divides=1, n_points=40)
+    focal = (cfg.image_size - 20) * cfg.sphere_radius / body.diameter
+    t = generate_templates(body, cfg)
+    steps = np.arange(0.5, 2200.0, 0.25)
+    n_finite_bg = 0
+    for i, p in enumerate(view_directions(1)):
+        T = view_pose(p, cfg.sphere_radius)
+        Xc = t.centers[i] @ T[:3, :3].T + T[:3, 3]
+        q = focal * Xc[:, :2] / Xc[:, 2:3]
+        n = (t.normals[i] @ T[:3, :3].T)[:, :2]
+        px = Xc[:, 2] / focal  # metres per view pixel at the point
+        for sign, stored in ((-1.0, t.fg_distances[i] / px), (1.0, t.bg_distances[i] / px)):
+            pts = q[:, None, :] + sign * steps[None, :, None] * n[:, None, :]
+            hit = _view_rays_hit(mesh, p, cfg.sphere_radius, focal, pts.reshape(-1, 2)).reshape(len(q), -1)
+            change = hit != (sign < 0)
+            if sign > 0:  # the background line ends at the view image's border
+                change &= np.cumsum(~(np.abs(pts) <= cfg.image_size / 2).all(axis=2), axis=1) == 0
+            marched = np.where(change.any(axis=1), steps[change.argmax(axis=1)], np.inf)
+            assert np.array_equal(np.isfinite(marched), np.isfinite(stored)), f"view {i}"
+            fin = np.isfinite(marched)
+            assert np.all(np.abs(marched[fin] - stored[fin]) <= 0.3), f"view {i}"
+            n_finite_bg += int(sign > 0) * int(fin.sum())
+    assert n_finite_bg > 10
 
 
 @pytest.mark.parametrize("name, T_z", [("schauma.obj", -0.097), ("stabilo.obj", 0.05), ("triangle.obj", 0.0)])
