@@ -10,7 +10,9 @@ ray cast, so embree stays an independent check of the result (tests/test_templat
 """
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -25,6 +27,8 @@ _ACCEPT_EPS = (0.25, 0.5)
 _MIN_CHORD = 3.0
 _MAX_ROUNDS = 12
 _VIEWS_PER_CHUNK = 128
+_THREADS = 2  # the kernels release the GIL; 2 threads on 2 cores: 4.8 -> ~3 s for the shampoo bottle
+_PARALLEL_MIN = 4096  # queries; smaller batches are not worth a thread hand-off
 
 
 class _MeshEdges:
@@ -41,43 +45,58 @@ class _MeshEdges:
 
 
 class _Silhouettes:
-    """The silhouettes of a chunk of views (local index 0..K-1), answering coverage queries."""
+    """The silhouettes of a chunk of views (local index 0..K-1), answering coverage queries. The
+    kernels release the GIL: with a thread pool, views and big query batches are split over it."""
 
-    def __init__(self, edges: _MeshEdges, R_bc, centres, focal, half_image):
+    def __init__(self, edges: _MeshEdges, R_bc, centres, focal, half_image, pool=None):
         from . import _template_kernels as kernels  # numba: imported when templates are made, not by `import rbot`
 
         self.kernels = kernels
-        parts = [kernels.view_silhouette(edges.V, edges.F, edges.face_edge, edges.face_orient, edges.edges,
-                                         np.ascontiguousarray(R), np.ascontiguousarray(c), focal, half_image)
-                 for R, c in zip(R_bc, centres)]
+        self.pool = pool
+
+        def one(k):
+            return kernels.view_silhouette(edges.V, edges.F, edges.face_edge, edges.face_orient, edges.edges,
+                                           np.ascontiguousarray(R_bc[k]), np.ascontiguousarray(centres[k]),
+                                           focal, half_image)
+
+        parts = list(map(one, range(len(R_bc))) if pool is None else pool.map(one, range(len(R_bc))))
         self.ends = [p[0] for p in parts]
         self.segments = [p[1] for p in parts]
         seg_off = np.cumsum([0] + [len(p[1]) for p in parts])
         item_off = np.cumsum([0] + [len(p[6]) for p in parts])
-        self.seg = np.concatenate([p[1] for p in parts]).reshape(-1, 4)
-        self.weight = np.concatenate([p[2] for p in parts])
-        self.origin = np.stack([p[3] for p in parts])
-        self.cell = np.array([p[4] for p in parts])
-        self.cell_start = np.stack([p[5] + item_off[k] for k, p in enumerate(parts)])
-        self.items = np.concatenate([p[6] + seg_off[k] for k, p in enumerate(parts)])
-        self.corner = np.stack([p[7] for p in parts])
-        self.sil = (self.seg, self.weight, self.cell_start, self.items, self.corner, self.origin, self.cell)
+        seg = np.concatenate([p[1] for p in parts]).reshape(-1, 4)
+        weight = np.concatenate([p[2] for p in parts])
+        origin = np.stack([p[3] for p in parts])
+        cell = np.array([p[4] for p in parts])
+        cell_start = np.stack([p[5] + item_off[k] for k, p in enumerate(parts)])
+        items = np.concatenate([p[6] + seg_off[k] for k, p in enumerate(parts)])
+        corner = np.stack([p[7] for p in parts])
+        #: the chunk as the kernels take it (see kernels.covered)
+        self.sil = (seg, weight, cell_start, items, corner, origin, cell)
 
-    def covered(self, view: np.ndarray, uv: np.ndarray) -> np.ndarray:
-        """(M,) local view indices, (M, 2) view-image points (px) -> (M,) bool."""
-        return self.kernels.covered(view, np.ascontiguousarray(uv), self.sil)
+    def _split(self, fn, arrays, *rest):
+        """fn(*arrays, *rest) with the per-query arrays cut into one contiguous part per thread."""
+        arrays = [np.ascontiguousarray(a) for a in arrays]
+        n = len(arrays[0])
+        if self.pool is None or n < _PARALLEL_MIN:
+            return fn(*arrays, *rest)
+        cuts = np.linspace(0, n, self.pool._max_workers + 1).astype(int)
+        futures = [self.pool.submit(fn, *(a[i:j] for a in arrays), *rest) for i, j in zip(cuts[:-1], cuts[1:])]
+        out = [f.result() for f in futures]
+        if isinstance(out[0], tuple):
+            return tuple(np.concatenate(parts) for parts in zip(*out))
+        return np.concatenate(out)
 
     def refine(self, view, q, tan):
         """Contour test and normal of candidates q (M, 2) with unit tangents tan (M, 2): see
         kernels.refine_candidates. Returns (accepted mask, unit outward normals (M, 2))."""
-        return self.kernels.refine_candidates(view, np.ascontiguousarray(q), np.ascontiguousarray(tan), _CHORD_HALF,
-                                         _BRACKET, np.array(_ACCEPT_EPS), _MIN_CHORD, self.sil)
+        return self._split(self.kernels.refine_candidates, (view, q, tan), _CHORD_HALF, _BRACKET,
+                           np.array(_ACCEPT_EPS), _MIN_CHORD, self.sil)
 
     def first_change(self, view, p, d, length) -> np.ndarray:
         """(M,) distance along unit d from p where coverage first changes; inf if not before length."""
         length = np.broadcast_to(np.asarray(length, dtype=np.float64), (len(view),))
-        return self.kernels.first_change(view, np.ascontiguousarray(p), np.ascontiguousarray(d),
-                                    np.ascontiguousarray(length), self.sil)
+        return self._split(self.kernels.first_change, (view, p, d, length), self.sil)
 
 
 def _silhouette_candidates(V, ends, seg, R_bc, centre, focal, rng, m):
@@ -139,70 +158,76 @@ def generate_templates(body, config: TemplateConfig = TemplateConfig(), progress
         from tqdm import tqdm
 
         bar = tqdm(total=nv, desc=f"templates {body.name}", unit="view")
-    first_rate = 0.7  # expected share of candidates accepted; then the previous chunk's first round's
-    for chunk in chunks:
-        sil = _Silhouettes(edges, R_bc[chunk], centres[chunk], focal, half_image)
-        local = range(len(chunk))
-        rngs = [np.random.default_rng([config.seed, int(i)]) for i in chunk]
-        accepted = [[] for _ in local]  # per local view: lists of (X_cam, q, n) arrays
-        n_acc = np.zeros(len(chunk), dtype=np.int64)
-        rate = np.full(len(chunk), first_rate)
-        for _round in range(_MAX_ROUNDS):
-            need = np.flatnonzero(n_acc < n_pts)
-            if not len(need):
-                break
-            views, Xs, qs, tans = [], [], [], []
-            for k in need:
-                m = int(np.ceil(1.2 * (n_pts - n_acc[k]) / max(rate[k], 0.02))) + 8
-                m = min(m, 50 * n_pts)
-                i = int(chunk[k])
-                cand = _silhouette_candidates(V, sil.ends[k], sil.segments[k], R_bc[i], centres[i], focal,
-                                              rngs[k], m)
-                if cand is None:
-                    raise InputError(f"template view {i} of body {body.name} shows no contour; "
-                                     "is the mesh degenerate (flat or empty)?")
-                views.append(np.full(len(cand[1]), k, dtype=np.int64))
-                Xs.append(cand[0])
-                qs.append(cand[1])
-                tans.append(cand[2])
-            view = np.concatenate(views)
-            X = np.concatenate(Xs)
-            q = np.concatenate(qs)
-            ok, n2 = sil.refine(view, q, np.concatenate(tans))
-            bounds = np.cumsum([0] + [len(a) for a in views])
-            if _round == 0:
-                first_rate = float(np.clip(ok.mean(), 0.02, 0.95))
-            for c, k in enumerate(need):
-                sel = bounds[c] + np.flatnonzero(ok[bounds[c]:bounds[c + 1]])
-                rate[k] = max(0.5 * rate[k] + 0.5 * len(sel) / (bounds[c + 1] - bounds[c]), 1e-3)
-                take = sel[: n_pts - n_acc[k]]
-                accepted[k].append((X[take], q[take], n2[take]))
-                n_acc[k] += len(take)
-        short = np.flatnonzero(n_acc < n_pts)
-        if len(short):
-            raise InputError(f"could not find {n_pts} contour points in template views {chunk[short[:5]].tolist()} "
-                             f"of body {body.name} ({n_acc[short[:5]].tolist()} found); try fewer n_points")
-        view = np.repeat(np.arange(len(chunk), dtype=np.int64), n_pts)
-        X, q, n2 = (np.concatenate([a[j] for acc in accepted for a in acc]) for j in range(3))
-        eps = _ACCEPT_EPS[-1]
-        # foreground: from just inside along -n until the coverage ends (inf: never, see below)
-        fg = eps + sil.first_change(view, q - eps * n2, -n2, 4.0 * S)
-        # background: from just outside along +n until covered again; inf if the line leaves the view image first
-        start_bg = q + eps * n2
-        bg = eps + sil.first_change(view, start_bg, n2, _exit_distance(start_bg, n2, half_image))
-        z = X[:, 2]
-        scale = z / focal  # px -> metres in the plane of the point
-        Rb = R_bc[chunk[view]]
-        P_body = np.einsum("nij,nj->ni", Rb, X) + centres[chunk[view]]
-        n_cam = np.column_stack([n2, np.zeros(len(n2))])
-        n_body = np.einsum("nij,nj->ni", Rb, n_cam)
-        sl = slice(int(chunk[0]), int(chunk[-1]) + 1)
-        centers[sl] = P_body.reshape(len(chunk), n_pts, 3)
-        normals[sl] = n_body.reshape(len(chunk), n_pts, 3)
-        d_fg[sl] = np.where(np.isfinite(fg), fg * scale, 2.0 * D).reshape(len(chunk), n_pts)
-        d_bg[sl] = (bg * scale).reshape(len(chunk), n_pts)
-        if bar is not None:
-            bar.update(len(chunk))
+    n_threads = min(_THREADS, os.cpu_count() or 1)
+    pool = ThreadPoolExecutor(n_threads) if n_threads > 1 else None
+    try:
+        first_rate = 0.7  # expected share of candidates accepted; then the previous chunk's first round's
+        for chunk in chunks:
+            sil = _Silhouettes(edges, R_bc[chunk], centres[chunk], focal, half_image, pool)
+            local = range(len(chunk))
+            rngs = [np.random.default_rng([config.seed, int(i)]) for i in chunk]
+            accepted = [[] for _ in local]  # per local view: lists of (X_cam, q, n) arrays
+            n_acc = np.zeros(len(chunk), dtype=np.int64)
+            rate = np.full(len(chunk), first_rate)
+            for _round in range(_MAX_ROUNDS):
+                need = np.flatnonzero(n_acc < n_pts)
+                if not len(need):
+                    break
+                views, Xs, qs, tans = [], [], [], []
+                for k in need:
+                    m = int(np.ceil(1.2 * (n_pts - n_acc[k]) / max(rate[k], 0.02))) + 8
+                    m = min(m, 50 * n_pts)
+                    i = int(chunk[k])
+                    cand = _silhouette_candidates(V, sil.ends[k], sil.segments[k], R_bc[i], centres[i], focal,
+                                                  rngs[k], m)
+                    if cand is None:
+                        raise InputError(f"template view {i} of body {body.name} shows no contour; "
+                                         "is the mesh degenerate (flat or empty)?")
+                    views.append(np.full(len(cand[1]), k, dtype=np.int64))
+                    Xs.append(cand[0])
+                    qs.append(cand[1])
+                    tans.append(cand[2])
+                view = np.concatenate(views)
+                X = np.concatenate(Xs)
+                q = np.concatenate(qs)
+                ok, n2 = sil.refine(view, q, np.concatenate(tans))
+                bounds = np.cumsum([0] + [len(a) for a in views])
+                if _round == 0:
+                    first_rate = float(np.clip(ok.mean(), 0.02, 0.95))
+                for c, k in enumerate(need):
+                    sel = bounds[c] + np.flatnonzero(ok[bounds[c]:bounds[c + 1]])
+                    rate[k] = max(0.5 * rate[k] + 0.5 * len(sel) / (bounds[c + 1] - bounds[c]), 1e-3)
+                    take = sel[: n_pts - n_acc[k]]
+                    accepted[k].append((X[take], q[take], n2[take]))
+                    n_acc[k] += len(take)
+            short = np.flatnonzero(n_acc < n_pts)
+            if len(short):
+                raise InputError(f"could not find {n_pts} contour points in template views {chunk[short[:5]].tolist()} "
+                                 f"of body {body.name} ({n_acc[short[:5]].tolist()} found); try fewer n_points")
+            view = np.repeat(np.arange(len(chunk), dtype=np.int64), n_pts)
+            X, q, n2 = (np.concatenate([a[j] for acc in accepted for a in acc]) for j in range(3))
+            eps = _ACCEPT_EPS[-1]
+            # foreground: from just inside along -n until the coverage ends (inf: never, see below)
+            fg = eps + sil.first_change(view, q - eps * n2, -n2, 4.0 * S)
+            # background: from just outside along +n until covered again; inf if the line leaves the view image first
+            start_bg = q + eps * n2
+            bg = eps + sil.first_change(view, start_bg, n2, _exit_distance(start_bg, n2, half_image))
+            z = X[:, 2]
+            scale = z / focal  # px -> metres in the plane of the point
+            Rb = R_bc[chunk[view]]
+            P_body = np.einsum("nij,nj->ni", Rb, X) + centres[chunk[view]]
+            n_cam = np.column_stack([n2, np.zeros(len(n2))])
+            n_body = np.einsum("nij,nj->ni", Rb, n_cam)
+            sl = slice(int(chunk[0]), int(chunk[-1]) + 1)
+            centers[sl] = P_body.reshape(len(chunk), n_pts, 3)
+            normals[sl] = n_body.reshape(len(chunk), n_pts, 3)
+            d_fg[sl] = np.where(np.isfinite(fg), fg * scale, 2.0 * D).reshape(len(chunk), n_pts)
+            d_bg[sl] = (bg * scale).reshape(len(chunk), n_pts)
+            if bar is not None:
+                bar.update(len(chunk))
+    finally:
+        if pool is not None:
+            pool.shutdown()
     if bar is not None:
         bar.close()
     return Templates(config=config, mesh_hash=body.mesh_hash, unit_in_metres=body.unit_in_metres,

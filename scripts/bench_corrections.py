@@ -1,0 +1,92 @@
+"""Late corrections (issue 14): no resets, the `rbot track` defaults, and the true pose of frame
+i - DELAY fed to Tracker.correct at frames i = START, START + EVERY, ... (a slow 6-D estimator that
+answers DELAY frames late, every EVERY frames). Reports per object the share of frames within 5 cm /
+5 deg (objects given with --symmetry by the symmetry-aware rotation error), corrections applied /
+refused, and the cost of a correction call.
+
+Usage: .venv/bin/python scripts/bench_corrections.py ROOT [--delay 10] [--every 30] [--force]
+       [--variants a_regular b_dynamiclight c_noisy d_occlusion] [--symmetry mug=z ...] [--frames N]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+from rbot.bench.dataset import RbotDataset
+from rbot.bench.metrics import pose_errors, symmetric_rotation_error_deg
+from rbot.cli import make_tracker_factory
+from rbot.cli.evaluate import parse_symmetry
+from rbot.config import TRACK_DEFAULTS
+
+
+def run(factory, ds, obj, variant, delay, every, force, axis, n_frames=None, corrections=True):
+    """One no-reset run: (per-frame success (N-1,), applied, refused, correction ms list)."""
+    poses = ds.poses_of(obj, variant)
+    n = len(poses) if n_frames is None else min(n_frames, len(poses))
+    tracker = factory(ds, obj, variant)
+    tracker.reset(ds.frame(obj, variant, 0), poses[0])
+    T = poses[0]
+    ok, cost, applied, refused = [], [], 0, 0
+    start = delay + every
+    for i in range(1, n):
+        T = tracker.track(ds.frame(obj, variant, i), T).T_camera_body
+        if corrections and i >= start and (i - start) % every == 0:
+            t0 = time.perf_counter()
+            c = tracker.correct(poses[i - delay], i - delay, force=force)
+            cost.append(1000 * (time.perf_counter() - t0))
+            applied += c.applied
+            refused += not c.applied
+            T = c.T_camera_body
+        e_t, e_r = pose_errors(T, poses[i])
+        if axis is not None:
+            e_r = symmetric_rotation_error_deg(T[:3, :3], poses[i][:3, :3], axis)
+        ok.append(e_t <= 0.05 and e_r <= 5.0)
+    return np.array(ok), applied, refused, cost
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("root")
+    ap.add_argument("--delay", type=int, default=10)
+    ap.add_argument("--every", type=int, default=30)
+    ap.add_argument("--force", action="store_true")
+    ap.add_argument("--frames", type=int, default=None)
+    ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
+    ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS")
+    args = ap.parse_args()
+    ds = RbotDataset(args.root)
+    symmetry = parse_symmetry(args.symmetry)
+    factory = make_tracker_factory("srt3d", **TRACK_DEFAULTS)
+    print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, date "
+          f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/bench_corrections.py {args.root} "
+          f"--delay {args.delay} --every {args.every}{' --force' if args.force else ''}"
+          f"{''.join(' --symmetry ' + s for s in args.symmetry)}`; variants {args.variants}")
+    print("| object | no corrections | with corrections | applied / refused | cost per correction median / max (ms) |\n"
+          "|---|---|---|---|---|")
+    all_plain, all_corr, all_cost = [], [], []
+    for obj in ds.objects:
+        plain, corr, cost, app, ref = [], [], [], 0, 0
+        for v in args.variants:
+            axis = symmetry.get(obj)
+            plain.append(run(factory, ds, obj, v, args.delay, args.every, args.force, axis, args.frames, False)[0])
+            ok, a, r, c = run(factory, ds, obj, v, args.delay, args.every, args.force, axis, args.frames)
+            corr.append(ok)
+            cost += c
+            app, ref = app + a, ref + r
+        p, q = np.concatenate(plain), np.concatenate(corr)
+        all_plain.append(p)
+        all_corr.append(q)
+        all_cost += cost
+        print(f"| {obj}{' (symmetric)' if obj in symmetry else ''} | {100 * p.mean():.1f} % | {100 * q.mean():.1f} % | "
+              f"{app} / {ref} | {np.median(cost):.2f} / {max(cost):.2f} |")
+    p, q = np.concatenate(all_plain), np.concatenate(all_corr)
+    print(f"| **all** | {100 * p.mean():.1f} % | **{100 * q.mean():.1f} %** | | {np.median(all_cost):.2f} / "
+          f"{max(all_cost):.2f} |")
+
+
+if __name__ == "__main__":
+    main()

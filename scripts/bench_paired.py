@@ -1,0 +1,81 @@
+"""The cost of one configuration over another, measured frame by frame in one process: two
+trackers on the same frames, their track() calls alternated (A B, then B A on the next frame), so
+that the drift of this VM's speed (up to 2x within minutes) falls on both alike. Reports the mean
+and median per-frame difference with a bootstrap 95 % interval.
+
+Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain] [--b prediction] [--frames 200] [--passes 3]
+ROOT: rendered RBOT-style sequences (a_regular of every object). Each tracker follows the RBOT
+protocol on its own (reset to the truth when 5 cm off); the first 20 frames of a pass are not timed.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+from rbot.bench.dataset import RbotDataset
+from rbot.cli import make_tracker_factory
+from rbot.config import TRACK_DEFAULTS
+
+CONFIGS = {"plain": {}, "prediction": dict(motion_prediction=True), "defaults": dict(TRACK_DEFAULTS)}
+
+
+def _step(tr, frame, T, truth):
+    t0 = time.perf_counter()
+    r = tr.track(frame, T)
+    dt = time.perf_counter() - t0
+    T = r.T_camera_body
+    if np.linalg.norm(T[:3, 3] - truth[:3, 3]) > 0.05:
+        T = truth
+        tr.reset(frame, T)
+    return T, dt
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("root")
+    ap.add_argument("--a", default="plain", choices=sorted(CONFIGS))
+    ap.add_argument("--b", default="prediction", choices=sorted(CONFIGS))
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--passes", type=int, default=3)
+    args = ap.parse_args()
+    ds = RbotDataset(args.root)
+    gt = ds.poses_first
+    fa = make_tracker_factory("srt3d", **CONFIGS[args.a])
+    fb = make_tracker_factory("srt3d", **CONFIGS[args.b])
+    ta, tb = [], []
+    for p in range(args.passes + 1):  # pass 0 warms caches and the compiled code
+        for o in ds.objects:
+            frames = [ds.frame(o, "a_regular", i) for i in range(args.frames)]
+            A, B = fa(ds, o, "a_regular"), fb(ds, o, "a_regular")
+            A.reset(frames[0], gt[0])
+            B.reset(frames[0], gt[0])
+            Ta = Tb = gt[0]
+            for i in range(1, args.frames):
+                if i % 2:
+                    Ta, da = _step(A, frames[i], Ta, gt[i])
+                    Tb, db = _step(B, frames[i], Tb, gt[i])
+                else:
+                    Tb, db = _step(B, frames[i], Tb, gt[i])
+                    Ta, da = _step(A, frames[i], Ta, gt[i])
+                if p and i >= 20:
+                    ta.append(da * 1000)
+                    tb.append(db * 1000)
+    ta, tb = np.array(ta), np.array(tb)
+    d = tb - ta
+    rng = np.random.default_rng(0)
+    boot = rng.choice(d, size=(2000, len(d))).mean(axis=1)
+    print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"date {time.strftime('%Y-%m-%d %H:%M')}; {args.passes} passes x {len(ds.objects)} objects x "
+          f"{args.frames - 21} timed frames")
+    print(f"| configuration | mean ms | median ms |\n|---|---|---|\n| {args.a} | {ta.mean():.3f} | {np.median(ta):.3f} |\n"
+          f"| {args.b} | {tb.mean():.3f} | {np.median(tb):.3f} |")
+    print(f"{args.b} - {args.a} per frame: mean {d.mean():+.3f} ms (95 % bootstrap interval "
+          f"{np.percentile(boot, 2.5):+.3f} .. {np.percentile(boot, 97.5):+.3f}), median {np.median(d):+.3f} ms")
+
+
+if __name__ == "__main__":
+    main()
