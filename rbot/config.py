@@ -44,6 +44,9 @@ class TrackerConfig:
         whose colours the colour model calls foreground, and pose hypotheses there (rbot.recovery.GlobalSearch).
     global_min_confidence: the confidence a global-search candidate needs to be tried on the next
         frame (found when that frame is not lost).
+    correction_frames: how many recent frames the tracker keeps (a copy each, ~1 MB at 640 x 512)
+        for late corrections: a correction for a frame still kept re-tracks the frames since it from
+        the corrected pose, instead of only re-applying the motion tracked then (rbot.corrections).
     """
 
     n_lines: int = 200
@@ -76,6 +79,7 @@ class TrackerConfig:
     reference_separability: bool = False
     global_search: bool = False
     global_min_confidence: float = 0.85
+    correction_frames: int = 0
 
     def __post_init__(self):
         def need(cond, msg):
@@ -132,6 +136,7 @@ class TrackerConfig:
         need(isinstance(self.recovery_max_hypotheses, (int, np.integer)) and self.recovery_max_hypotheses >= 1,
              "recovery_max_hypotheses must be an integer >= 1")
         need(0.0 <= self.global_min_confidence <= 1.0, "global_min_confidence must be in [0, 1]")
+        need(0 <= self.correction_frames <= 1000, "correction_frames must be in 0..1000")
 
     @property
     def n_segments(self) -> int:

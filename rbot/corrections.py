@@ -4,10 +4,18 @@ The tracker keeps the poses it returned for its last HISTORY frames (PoseHistory
 frame of the last reset, every track() call is the next frame, refine() stays on the same one). A
 correction T_c for frame k replaces the tracked pose T_k there and keeps the motion tracked since:
 every later pose T_j becomes T_c T_k^-1 T_j, the current one included, and the tracker continues
-from it (motion model and last good pose moved with it). A correction that disagrees with a
-confident track (confidence >= CONFIDENT at frame k) by more than MAX_DISAGREEMENT_M or
-MAX_DISAGREEMENT_DEG is not applied but reported; so is one for a frame the history no longer
-holds, or a future one.
+from it (motion model and last good pose moved with it).
+
+The motion tracked since k is only as good as that track: when it lost the body in between, T_c
+T_k^-1 T_now is as wrong as the track (a 10-frame-late truth, re-applied to a lost track, left the
+drill 28 cm off). With TrackerConfig.correction_frames > 0 the tracker also keeps copies of its
+last frames; a correction for a kept frame then re-tracks the frames k+1..now from T_c (the
+correspondence iterations with constant velocity, the colour model left as it is) and continues
+from whichever of the two current poses, re-tracked or re-applied, the current frame scores higher.
+
+A correction that disagrees with a confident track (confidence >= CONFIDENT at frame k) by more
+than MAX_DISAGREEMENT_M or MAX_DISAGREEMENT_DEG is not applied but reported; so is one for a frame
+the history no longer holds, or a future one.
 """
 from __future__ import annotations
 
@@ -23,23 +31,33 @@ HISTORY = 300
 CONFIDENT = 0.8
 MAX_DISAGREEMENT_M = 0.03
 MAX_DISAGREEMENT_DEG = 10.0
+TRUSTED_M, TRUSTED_DEG = 0.01, 5.0  # a confident track this close to a correction keeps its own motion
+VERIFY_MARGIN = 0.05  # a disagreeing correction is applied if re-tracking from it scores at least this close
+CATCH_UP_LINES = 32  # lines and iterations per frame when re-tracking kept frames (the current frame: all)
+CATCH_UP_ITERATIONS = 3
 
 
 class PoseHistory:
-    """(frame index, T_camera_body, confidence) of the last `maxlen` frames, oldest first."""
+    """(frame index, T_camera_body, confidence) of the last `maxlen` frames, oldest first, and
+    copies of the last `frames_kept` frames themselves (index -> (H, W, 3) uint8)."""
 
-    def __init__(self, maxlen: int = HISTORY):
+    def __init__(self, maxlen: int = HISTORY, frames_kept: int = 0):
         self.frames = deque(maxlen=maxlen)
+        self.images = deque(maxlen=frames_kept) if frames_kept > 0 else None
         self.index = -1  # the current frame's index; -1 before the first reset
 
-    def start(self, T) -> None:
+    def start(self, T, frame=None) -> None:
         """A reset: the frame of the reset is frame 0, at T (or unknown)."""
         self.frames.clear()
         self.index = 0
         if T is not None:
             self.frames.append((0, T.copy(), 1.0))
+        if self.images is not None:
+            self.images.clear()
+            if frame is not None:
+                self.images.append((0, np.array(frame)))
 
-    def record(self, T, confidence: float, same_frame: bool) -> None:
+    def record(self, T, confidence: float, same_frame: bool, frame=None) -> None:
         if self.index < 0:
             self.index = 0
         elif not same_frame:
@@ -47,6 +65,8 @@ class PoseHistory:
         if same_frame and self.frames and self.frames[-1][0] == self.index:
             self.frames.pop()
         self.frames.append((self.index, T.copy(), float(confidence)))
+        if self.images is not None and frame is not None and not (self.images and self.images[-1][0] == self.index):
+            self.images.append((self.index, np.array(frame)))  # a copy: the caller may reuse its buffer
 
     def at(self, k: int):
         for i, T, c in self.frames:
@@ -54,22 +74,36 @@ class PoseHistory:
                 return T, c
         return None
 
+    def frames_since(self, k: int):
+        """The kept frames k+1..index in order, or None if any of them is not kept."""
+        if self.images is None:
+            return None
+        got = {i: f for i, f in self.images}
+        want = range(k + 1, self.index + 1)
+        return [got[i] for i in want] if all(i in got for i in want) else None
+
     def shift(self, k: int, D: np.ndarray) -> None:
         """Left-multiply the poses of frames >= k by D (a correction)."""
         self.frames = deque(((i, D @ T if i >= k else T, c) for i, T, c in self.frames), maxlen=self.frames.maxlen)
+
+    def replace(self, poses: dict) -> None:
+        """Set the poses of the frames in `poses` (index -> T), keeping their confidences."""
+        self.frames = deque(((i, poses.get(i, T), c) for i, T, c in self.frames), maxlen=self.frames.maxlen)
 
 
 @dataclass
 class CorrectionResult:
     """applied: the correction was taken; T_camera_body: the current pose to continue from (the
     corrected one, or the tracked one when not applied); reason: why not, '' when applied;
-    disagreement_m / disagreement_deg: the correction against the tracked pose of its frame."""
+    disagreement_m / disagreement_deg: the correction against the tracked pose of its frame;
+    retracked: the current pose comes from re-tracking the kept frames since (correction_frames)."""
 
     applied: bool
     T_camera_body: np.ndarray | None
     reason: str
     disagreement_m: float = float("nan")
     disagreement_deg: float = float("nan")
+    retracked: bool = False
 
 
 def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> CorrectionResult:
@@ -94,13 +128,85 @@ def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> Co
     T_k, conf_k = got
     d_m = float(np.linalg.norm(T_c[:3, 3] - T_k[:3, 3]))
     d_deg = float(np.degrees(rotation_angle(T_k[:3, :3].T @ T_c[:3, :3])))
-    if not force and conf_k >= CONFIDENT and (d_m > MAX_DISAGREEMENT_M or d_deg > MAX_DISAGREEMENT_DEG):
-        return CorrectionResult(False, T_now, f"it disagrees with a confident track (confidence {conf_k:.2f}) by "
-                                f"{100 * d_m:.1f} cm / {d_deg:.1f} deg; force=True applies it anyway", d_m, d_deg)
+    disagrees = not force and conf_k >= CONFIDENT and (d_m > MAX_DISAGREEMENT_M or d_deg > MAX_DISAGREEMENT_DEG)
     D = T_c @ invert(T_k)
-    h.shift(int(frame_index), D)
+    # a track that agreed with the correction at k and stayed confident since moved as the body did:
+    # its motion is kept as it is; any other is re-tracked from the correction when the frames are kept
+    since = [c for i, _, c in h.frames if i > frame_index]
+    trusted = (conf_k >= CONFIDENT and min(since, default=1.0) >= CONFIDENT
+               and d_m <= TRUSTED_M and d_deg <= TRUSTED_DEG)
+    rt = None if trusted else _retrack(tracker, T_c, int(frame_index), T_now)
+    if disagrees:
+        # not applied blindly: only when the current frame scores the track re-made from it about as
+        # high as the tracker's own (a pose the image cannot tell apart, e.g. a flip of a flat body)
+        if rt is None or rt.confidence < rt.live_confidence - VERIFY_MARGIN:
+            scores = "" if rt is None else (f"; re-tracked from it the current frame scores {rt.confidence:.2f} "
+                                            f"against {rt.live_confidence:.2f}")
+            return CorrectionResult(False, T_now, f"it disagrees with a confident track (confidence {conf_k:.2f}) by "
+                                    f"{100 * d_m:.1f} cm / {d_deg:.1f} deg{scores}; force=True applies it anyway",
+                                    d_m, d_deg)
+        use = True
+    else:
+        use = rt is not None and rt.confidence > rt.reapplied_confidence
+    if use:
+        h.replace(rt.poses)
+    else:
+        h.shift(int(frame_index), D)
     T_new = h.at(h.index)[0]
     tracker.motion.replace_last(T_new)  # the motion model and the last good pose move with the track
     if tracker._last_good is not None:
-        tracker._last_good = D @ tracker._last_good
-    return CorrectionResult(True, T_new.copy(), "", d_m, d_deg)
+        tracker._last_good = T_new.copy() if use else D @ tracker._last_good
+    return CorrectionResult(True, T_new.copy(), "", d_m, d_deg, use)
+
+
+@dataclass
+class _Retracked:
+    poses: dict  # frame index -> T_camera_body, k..now
+    confidence: float  # of the re-tracked current pose, on the current frame
+    reapplied_confidence: float  # of T_c T_k^-1 T_now
+    live_confidence: float  # of the tracker's own current pose
+
+
+def _catch_up_method(tracker):
+    """The tracker's method with CATCH_UP_LINES lines (cached on the tracker)."""
+    from dataclasses import replace
+
+    from .method import Method
+
+    cached = getattr(tracker, "_catch_up", None)
+    if cached is None or cached[0] is not tracker.method:
+        cfg = tracker.config
+        n = min(CATCH_UP_LINES, cfg.n_lines)
+        small = Method(tracker.templates, tracker.intrinsics,
+                       replace(cfg, n_lines=n, min_valid_lines=min(cfg.min_valid_lines, n)))
+        cached = tracker._catch_up = (tracker.method, small)
+    return cached[1]
+
+
+def _retrack(tracker, T_c, k: int, T_now):
+    """_Retracked: the poses re-tracked from T_c over the kept frames k+1..now and the current
+    frame's confidence in them, in the re-applied pose and in the tracker's own; None when a frame
+    since k is not kept or the re-tracked pose leaves too few lines."""
+    frames = tracker.history.frames_since(k)
+    if not frames:
+        return None
+    cfg = tracker.config
+    method = _catch_up_method(tracker)
+    poses = {k: T_c}
+    T_prev, T = None, T_c
+    for j, frame in enumerate(frames, k + 1):
+        start = T if T_prev is None else T @ invert(T_prev) @ T  # constant velocity of the re-tracked poses
+        if j < k + len(frames):  # frames in between: a lighter pass (CATCH_UP_LINES, CATCH_UP_ITERATIONS)
+            T_new = tracker.backend.iterations(method, tracker.histograms, frame, start,
+                                               range(min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
+                                               tracker.occlusion, tracker.timers, True)[0]
+        else:  # the current frame: the tracker's own iterations
+            T_new = tracker.iterate(frame, start, range(cfg.n_corr_iterations))[0]
+        T_prev, T = T, T_new
+        poses[j] = T
+    reapplied = T_c @ invert(tracker.history.at(k)[0]) @ T_now
+    (r, final), (r_re, _), (r_live, _) = (tracker.evaluate(frames[-1], P, P, 0) for P in (T, reapplied, T_now))
+    if final is None:
+        return None
+    poses[tracker.history.index] = final
+    return _Retracked(poses, r.confidence, r_re.confidence, r_live.confidence)

@@ -104,7 +104,7 @@ class Tracker:
         self.timers = StageTimers()  # tracker.profile = True fills TrackResult.timings_ms (benchmarks)
         self.occlusion = None  # callable(center (M, 2), Xc (M, 3)) -> keep mask, set by MultiTracker
         self._last_good = None
-        self.history = PoseHistory()  # poses of the last frames, for late corrections (correct())
+        self.history = PoseHistory(frames_kept=config.correction_frames)  # for late corrections (correct())
         self._separability_ref = None  # the colour model's separability when it was initialised
         self._undistort = None
         if intrinsics.has_distortion:
@@ -139,7 +139,7 @@ class Tracker:
         predict = cfg.motion_prediction and not refine
         T = self.motion.predict(T_given) if predict else T_given               # predict
         if not self._colour_model_ready(frame, T):                             # initialise the colour model
-            return self._remember(TrackResult(T_given, 0, 0.0, True, 0), refine)
+            return self._remember(TrackResult(T_given, 0, 0.0, True, 0), refine, frame)
         T, n = self.iterate(frame, T, range(cfg.n_corr_iterations))            # correspondence iterations
         result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
         if result.lost and cfg.recovery and self._last_good is not None:       # recover if lost
@@ -148,7 +148,7 @@ class Tracker:
             self.timers.toc("recovery", t0)
         if T_final is not None and not (cfg.recovery and result.lost):         # update the colour model
             self.update_colour_model(frame, T_final)
-        return self._remember(result, refine)                                  # motion model, last good pose
+        return self._remember(result, refine, frame)                           # motion model, last good pose
 
     def initialize(self, frame, box, distance=None, rotation=None, n_candidates: int = 4, min_contrast=None):
         """The pose in `box` (x, y, w, h px) without a pose given; resets there (rbot.initialize)."""
@@ -205,11 +205,11 @@ class Tracker:
         self.timers.toc("colour_model", t0)
         return ok
 
-    def _remember(self, result: TrackResult, refine: bool = False) -> TrackResult:
+    def _remember(self, result: TrackResult, refine: bool = False, frame=None) -> TrackResult:
         """Stage times into the result; the velocity (full from halfway between the lost threshold
         and 1, none when lost; kept as it was by a refinement of the same frame) and the last good pose."""
         result.timings_ms = dict(self.timers.ms)
-        self.history.record(result.T_camera_body, result.confidence, same_frame=refine)
+        self.history.record(result.T_camera_body, result.confidence, same_frame=refine, frame=frame)
         note = getattr(self.recovery, "note", None)
         if note is not None:
             note(result.lost)
@@ -243,7 +243,7 @@ class Tracker:
         forget = getattr(self.recovery, "reset", None)  # a strategy may keep state across lost frames
         if forget is not None:
             forget()
-        self.history.start(T if frame is not None and T[2, 3] > 0 else None)
+        self.history.start(T if frame is not None and T[2, 3] > 0 else None, frame)
         if frame is None:
             self.history.index = -1
         if frame is not None and T[2, 3] > 0:

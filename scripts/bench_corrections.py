@@ -5,7 +5,7 @@ answers DELAY frames late, every EVERY frames). Reports per object the share of 
 refused, and the cost of a correction call.
 
 Usage: .venv/bin/python scripts/bench_corrections.py ROOT [--delay 10] [--every 30] [--force]
-       [--variants a_regular b_dynamiclight c_noisy d_occlusion] [--symmetry mug=z ...] [--frames N]
+       [--correction-frames N] [--variants a_regular b_dynamiclight c_noisy d_occlusion] [--symmetry mug=z ...] [--frames N]
 """
 from __future__ import annotations
 
@@ -54,16 +54,19 @@ def main():
     ap.add_argument("--delay", type=int, default=10)
     ap.add_argument("--every", type=int, default=30)
     ap.add_argument("--force", action="store_true")
+    ap.add_argument("--correction-frames", type=int, default=0,
+                    help="TrackerConfig.correction_frames: frames kept to re-track from a correction")
     ap.add_argument("--frames", type=int, default=None)
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
     ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS")
     args = ap.parse_args()
     ds = RbotDataset(args.root)
     symmetry = parse_symmetry(args.symmetry)
-    factory = make_tracker_factory("srt3d", **TRACK_DEFAULTS)
+    factory = make_tracker_factory("srt3d", **TRACK_DEFAULTS, correction_frames=args.correction_frames)
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, date "
           f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/bench_corrections.py {args.root} "
-          f"--delay {args.delay} --every {args.every}{' --force' if args.force else ''}"
+          f"--delay {args.delay} --every {args.every} --correction-frames {args.correction_frames}"
+          f"{' --force' if args.force else ''}"
           f"{''.join(' --symmetry ' + s for s in args.symmetry)}`; variants {args.variants}")
     print("| object | no corrections | with corrections | applied / refused | cost per correction median / max (ms) |\n"
           "|---|---|---|---|---|")

@@ -91,3 +91,66 @@ def test_a_late_correction_brings_a_lost_track_back(scene):
     assert r.applied
     P = tr.track(img2, r.T_camera_body).T_camera_body
     assert pose_errors(P, T2)[0] < 0.005
+
+
+def test_history_keeps_copies_of_the_last_frames():
+    h = PoseHistory(maxlen=10, frames_kept=3)
+    frame = np.zeros((4, 5, 3), np.uint8)
+    h.start(np.eye(4), frame)
+    for i in range(1, 6):
+        frame[:] = i  # the caller reuses its buffer
+        h.record(np.eye(4), 0.9, same_frame=False, frame=frame)
+    h.record(np.eye(4), 0.9, same_frame=True, frame=frame)  # a refinement of frame 5 keeps one copy
+    kept = h.frames_since(2)
+    assert [int(f[0, 0, 0]) for f in kept] == [3, 4, 5]
+    assert h.frames_since(1) is None  # frame 2 is no longer kept
+    assert PoseHistory(frames_kept=0).frames_since(0) is None
+
+
+@requires_render
+def test_a_correction_after_a_lost_stretch_is_retracked_over_the_kept_frames(scene):
+    """The drill turns 3 deg and moves 4 mm per frame; the tracker is handed a pose 16 cm off on
+    frame 1 and tracks the wrong thing from there. A correction with the truth of frame 1, given at
+    frame 6: re-applying the motion tracked since leaves the pose as wrong as that track; with the
+    frames kept (correction_frames) the tracker re-tracks frames 2..6 from the correction."""
+    from conftest import render_over_photo
+
+    body, t, T, img = scene
+    step = exp_se3(np.array([0.0, 0.05, 0.02, 0.004, 0.0, 0.0]))
+    truth = [T]
+    for _ in range(6):
+        truth.append(truth[-1] @ step)
+    frames = [img] + [render_over_photo([body], [P]) for P in truth[1:]]
+    wrong = truth[1].copy()
+    wrong[:3, 3] += [0.15, 0.05, 0.0]
+    out = {}
+    for kept in (0, 8):  # without recovery, which would find the drill again by itself
+        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, normalised_confidence=True, correction_frames=kept))
+        tr.reset(frames[0], truth[0])
+        P = tr.track(frames[1], wrong).T_camera_body
+        for i in range(2, 7):
+            P = tr.track(frames[i], P).T_camera_body
+        assert pose_errors(P, truth[6])[0] > 0.02  # the track went wrong
+        r = tr.correct(truth[1], 1)
+        out[kept] = (r, pose_errors(r.T_camera_body, truth[6]))
+    e0_t, e0_r = out[0][1]
+    assert out[0][0].applied and not out[0][0].retracked and (e0_t > 0.05 or e0_r > 5.0)  # outside the RBOT rule
+    r, (e_t, e_r) = out[8]
+    assert r.applied and r.retracked and e_t < 0.005 and e_r < 2.0
+
+
+@requires_render
+def test_a_correction_against_a_confident_track_is_checked_on_the_image(scene):
+    """With the frames kept, a correction 10 cm off a confident track is re-tracked and refused
+    because the image scores it far lower (the reason says by how much)."""
+    _, t, T, img = scene
+    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=8))
+    tr.reset(img, T)
+    P = T
+    for _ in range(3):
+        P = tr.track(img, P).T_camera_body
+    far = T.copy()
+    far[0, 3] += 0.10
+    r = tr.correct(far, 1)
+    assert not r.applied and "disagrees with a confident track" in r.reason and "scores" in r.reason
+    assert pose_errors(tr.history.at(3)[0], T)[0] < 0.005  # the track is untouched

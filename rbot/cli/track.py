@@ -44,6 +44,9 @@ def add_parser(sub):
     p.set_defaults(func=run)
 
 
+MAX_CORRECTION_FRAMES = 120  # frames kept for late corrections at most (~1 MB each at 640 x 512)
+
+
 def read_detections(path) -> dict:
     """{available_at: [detection, ...]} from a JSON-lines file of {"frame": i, "T_camera_body": 4x4}
     or {"frame": i, "box": [x, y, w, h]} (optional "available_at": j >= i); every line checked."""
@@ -201,6 +204,9 @@ def run(args) -> int:
         if not overrides.get("recovery"):
             raise InputError("--global-search needs recovery (drop --no-recovery / --plain)")
         overrides["global_search"] = True
+    delays = [at - det[1] for at, dets in detections.items() for det in dets if det[0] == "pose"]
+    if delays:  # keep the frames a late correction may need to re-track from (rbot.corrections)
+        overrides["correction_frames"] = min(max(delays) + 1, MAX_CORRECTION_FRAMES)
     cfg = PRESETS[args.preset](**overrides)
     tcfg = TemplateConfig(n_divides=args.n_divides)
     source = FrameSource(args.source, args.camera_index)
