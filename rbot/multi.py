@@ -46,6 +46,7 @@ class MultiTracker:
         meshes = [b.merged_mesh() for b in self.bodies]
         self._meshes = [(np.ascontiguousarray(m.vertices, dtype=np.float64), np.ascontiguousarray(m.faces, dtype=np.int64))
                         for m in meshes]
+        self._radius = [float(np.linalg.norm(V, axis=1).max()) for V, _ in self._meshes]  # bounding spheres (m)
 
     @property
     def n_bodies(self) -> int:
@@ -83,14 +84,43 @@ class MultiTracker:
         return out
 
     def occlusion_maps(self, poses) -> list:
-        """For each body, the OcclusionMap of the other bodies at `poses` (its occlusion test)."""
-        depth = self.depth_images(poses)
+        """For each body, the OcclusionMap of the other bodies at `poses` (its occlusion test), or
+        None when no other body's image can come near it (then nothing is rasterised for it)."""
+        near = self._overlapping(poses)
+        needed = [any(near[b][o] for b in range(self.n_bodies) if b != o) for o in range(self.n_bodies)]
+        depth = self.depth_images([T if needed[o] else None for o, T in enumerate(poses)])
         maps = []
         for b, tr in enumerate(self.trackers):
-            others = [d for o, d in enumerate(depth) if o != b]
-            nearest = np.minimum.reduce(others) if others else np.full_like(depth[b], np.inf)
-            maps.append(OcclusionMap(nearest, self.depth_cell_px, tr.config.occlusion_dilation_px))
+            others = [d for o, d in enumerate(depth) if o != b and near[b][o]]
+            nearest = others[0] if len(others) == 1 else np.minimum.reduce(others) if others else None
+            maps.append(None if nearest is None else OcclusionMap(nearest, self.depth_cell_px,
+                                                                  tr.config.occlusion_dilation_px))
         return maps
+
+    def _overlapping(self, poses) -> list:
+        """near[b][o]: body o can cover part of body b: their image discs (bounding spheres about
+        their origins, grown by the dilation and two cells) overlap and o's sphere is not wholly
+        behind b's; or one of them is too close to the camera to say."""
+        cam = self.intrinsics
+        discs = []
+        for T, r in zip(poses, self._radius):
+            z = T[2, 3]
+            if z - r <= 1e-3:
+                discs.append(None)
+                continue
+            # every point of the sphere projects within f r |t| / (z (z - r)) px of the centre's image
+            extent = max(cam.fx, cam.fy) * r * float(np.linalg.norm(T[:3, 3])) / (z * (z - r))
+            discs.append((cam.fx * T[0, 3] / z + cam.cx, cam.fy * T[1, 3] / z + cam.cy, extent))
+        pad = max(tr.config.occlusion_dilation_px for tr in self.trackers) + 2 * self.depth_cell_px
+        near = [[False] * self.n_bodies for _ in range(self.n_bodies)]
+        for b in range(self.n_bodies):
+            for o in range(self.n_bodies):
+                if o != b:
+                    db, do = discs[b], discs[o]
+                    behind = poses[o][2, 3] - self._radius[o] > poses[b][2, 3] + self._radius[b]
+                    near[b][o] = (db is None or do is None
+                                  or (np.hypot(db[0] - do[0], db[1] - do[1]) < db[2] + do[2] + pad and not behind))
+        return near
 
     def refine(self, frame, poses) -> list:
         """track() on the frame of the last reset()/track(): no prediction, not taken for motion."""

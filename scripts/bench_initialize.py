@@ -61,7 +61,7 @@ def main():
     for obj in ds.objects:
         body, _ = factory.templates_of(ds, ds.mesh_path(obj), obj)
         axis = symmetry.get(obj)
-        ok = ok_sym = ambiguous = empty_taken = empty_tried = 0
+        ok = ok_sym = among = ambiguous = empty_taken = empty_tried = 0
         n_alternatives, seconds, n = [], [], 0
         for variant in args.variants:
             cam = ds.camera_of(obj, variant)
@@ -80,22 +80,25 @@ def main():
                     if axis is not None:
                         e_r = symmetric_rotation_error_deg(res.T_camera_body[:3, :3], poses[k][:3, :3], axis)
                     ok_sym += e_t <= 0.05 and e_r <= 5.0
+                    among += any(pose_errors(P, poses[k])[0] <= 0.05 and pose_errors(P, poses[k])[1] <= 5.0
+                                 for P in [res.T_camera_body] + [c.T_camera_body for c in res.alternatives])
                 ambiguous += res.ambiguous
                 n_alternatives.append(len(res.alternatives))
                 empty = mirrored_box(box, cam)
                 if empty is not None:
                     empty_tried += 1
                     empty_taken += factory(ds, obj, variant).initialize(frame, empty).found
-        rows.append((obj, ok, ok_sym, n, ambiguous, max(n_alternatives), empty_taken, empty_tried,
+        rows.append((obj, ok, ok_sym, among, n, ambiguous, max(n_alternatives), empty_taken, empty_tried,
                      np.median(seconds), max(seconds), axis is not None))
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, date "
           f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/bench_initialize.py {args.root}"
           f"{''.join(' --symmetry ' + s for s in args.symmetry)}`; starts at frames {args.starts} of {args.variants}")
-    print("| object | within 5 cm / 5 deg | symmetry-aware | flagged ambiguous (most alternatives) | "
-          "empty boxes taken for the body | time median / max (s) |\n|---|---|---|---|---|---|")
+    print("| object | within 5 cm / 5 deg | symmetry-aware | the truth among the pose and its alternatives | "
+          "flagged ambiguous (most alternatives) | empty boxes taken for the body | time median / max (s) |\n"
+          "|---|---|---|---|---|---|---|")
     tot_ok = tot_n = 0
-    for obj, ok, ok_sym, n, amb, alt, et, etr, med, mx, sym in rows:
-        print(f"| {obj}{' (symmetric)' if sym else ''} | {ok} / {n} | {ok_sym if sym else ok} / {n} | {amb} ({alt}) | "
+    for obj, ok, ok_sym, am, n, amb, alt, et, etr, med, mx, sym in rows:
+        print(f"| {obj}{' (symmetric)' if sym else ''} | {ok} / {n} | {ok_sym if sym else ok} / {n} | {am} / {n} | {amb} ({alt}) | "
               f"{et} / {etr} | {med:.2f} / {mx:.2f} |")
         if not sym:
             tot_ok, tot_n = tot_ok + ok, tot_n + n

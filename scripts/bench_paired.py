@@ -3,9 +3,12 @@ trackers on the same frames, their track() calls alternated (A B, then B A on th
 that the drift of this VM's speed (up to 2x within minutes) falls on both alike. Reports the mean
 and median per-frame difference with a bootstrap 95 % interval.
 
-Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain] [--b prediction] [--frames 200] [--passes 3]
-ROOT: rendered RBOT-style sequences (a_regular of every object). Each tracker follows the RBOT
-protocol on its own (reset to the truth when 5 cm off); the first 20 frames of a pass are not timed.
+Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain] [--b prediction|defaults|two-bodies]
+       [--frames 200] [--passes 3]
+ROOT: rendered RBOT-style sequences (a_regular of every object; for --b two-bodies the d_occlusion
+frames, A one body and B a MultiTracker of the body and the occluder, as d_occlusion_modeled). Each
+tracker follows the RBOT protocol on its own (reset to the truth when 5 cm off); the first 20
+frames of a pass are not timed.
 """
 from __future__ import annotations
 
@@ -24,11 +27,13 @@ CONFIGS = {"plain": {}, "prediction": dict(motion_prediction=True), "defaults": 
 
 
 def _step(tr, frame, T, truth):
+    """One timed track() call (a list of poses for a MultiTracker, the first body judged)."""
     t0 = time.perf_counter()
     r = tr.track(frame, T)
     dt = time.perf_counter() - t0
-    T = r.T_camera_body
-    if np.linalg.norm(T[:3, 3] - truth[:3, 3]) > 0.05:
+    T = [x.T_camera_body for x in r] if isinstance(r, list) else r.T_camera_body
+    first, want = (T[0], truth[0]) if isinstance(T, list) else (T, truth)
+    if np.linalg.norm(first[:3, 3] - want[:3, 3]) > 0.05:
         T = truth
         tr.reset(frame, T)
     return T, dt
@@ -38,28 +43,32 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("root")
     ap.add_argument("--a", default="plain", choices=sorted(CONFIGS))
-    ap.add_argument("--b", default="prediction", choices=sorted(CONFIGS))
+    ap.add_argument("--b", default="prediction", choices=sorted(CONFIGS) + ["two-bodies"])
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--passes", type=int, default=3)
     args = ap.parse_args()
     ds = RbotDataset(args.root)
     gt = ds.poses_first
     fa = make_tracker_factory("srt3d", **CONFIGS[args.a])
-    fb = make_tracker_factory("srt3d", **CONFIGS[args.b])
+    two = args.b == "two-bodies"
+    fb = make_tracker_factory("srt3d", **CONFIGS[args.a if two else args.b])
+    variant = "d_occlusion" if two else "a_regular"
     ta, tb = [], []
     for p in range(args.passes + 1):  # pass 0 warms caches and the compiled code
         for o in ds.objects:
-            frames = [ds.frame(o, "a_regular", i) for i in range(args.frames)]
-            A, B = fa(ds, o, "a_regular"), fb(ds, o, "a_regular")
+            frames = [ds.frame(o, variant, i) for i in range(args.frames)]
+            A = fa(ds, o, variant)
+            B = fb(ds, o, "d_occlusion_modeled" if two else variant)
+            gb = [[a, b] for a, b in zip(gt, ds.poses_second)] if two else gt
             A.reset(frames[0], gt[0])
-            B.reset(frames[0], gt[0])
-            Ta = Tb = gt[0]
+            B.reset(frames[0], gb[0])
+            Ta, Tb = gt[0], gb[0]
             for i in range(1, args.frames):
                 if i % 2:
                     Ta, da = _step(A, frames[i], Ta, gt[i])
-                    Tb, db = _step(B, frames[i], Tb, gt[i])
+                    Tb, db = _step(B, frames[i], Tb, gb[i])
                 else:
-                    Tb, db = _step(B, frames[i], Tb, gt[i])
+                    Tb, db = _step(B, frames[i], Tb, gb[i])
                     Ta, da = _step(A, frames[i], Ta, gt[i])
                 if p and i >= 20:
                     ta.append(da * 1000)
@@ -74,7 +83,8 @@ def main():
     print(f"| configuration | mean ms | median ms |\n|---|---|---|\n| {args.a} | {ta.mean():.3f} | {np.median(ta):.3f} |\n"
           f"| {args.b} | {tb.mean():.3f} | {np.median(tb):.3f} |")
     print(f"{args.b} - {args.a} per frame: mean {d.mean():+.3f} ms (95 % bootstrap interval "
-          f"{np.percentile(boot, 2.5):+.3f} .. {np.percentile(boot, 97.5):+.3f}), median {np.median(d):+.3f} ms")
+          f"{np.percentile(boot, 2.5):+.3f} .. {np.percentile(boot, 97.5):+.3f}), median {np.median(d):+.3f} ms; "
+          f"ratio of the means {tb.mean() / ta.mean():.3f}, of the medians {np.median(tb) / np.median(ta):.3f}")
 
 
 if __name__ == "__main__":

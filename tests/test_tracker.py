@@ -288,7 +288,46 @@ def test_multi_body_occlusion(templates_cache, rng):
 
 
 def keep_all(mt, t2, T2, T1):
-    from rbot.method import Projection
+    """The nearer body is never covered: wholly in front of the other, it gets no occlusion map at all."""
+    return mt.occlusion_maps([T1, T2])[1] is None
 
-    proj = Projection(t2, T2, 200, CAM)
-    return mt.occlusion_maps([T1, T2])[1](proj.center, proj.Xc).all()  # the nearer body is never covered
+
+def test_multi_body_discs_hold_the_rasterised_bodies(templates_cache, rng):
+    """The image disc MultiTracker uses to skip occlusion between bodies far apart contains every
+    cell the body rasterises into, at random poses across the image (the skip is exact, not a guess)."""
+    b1, t1 = templates_cache("drill")
+    b2, t2 = templates_cache("lbracket")
+    mt = MultiTracker([b1, b2], [t1, t2], CAM)
+    step = mt.depth_cell_px
+    for _ in range(60):
+        poses = [_pose(rng.normal(size=3), [rng.uniform(-0.25, 0.25), rng.uniform(-0.2, 0.2), rng.uniform(0.35, 1.0)])
+                 for _ in range(2)]
+        depth = mt.depth_images(poses)
+        for k, (T, d) in enumerate(zip(poses, depth)):
+            i, j = np.nonzero(np.isfinite(d))
+            z = T[2, 3]
+            cu, cv = CAM.fx * T[0, 3] / z + CAM.cx, CAM.fy * T[1, 3] / z + CAM.cy
+            extent = max(CAM.fx, CAM.fy) * mt._radius[k] * np.linalg.norm(T[:3, 3]) / (z * (z - mt._radius[k]))
+            dist = np.hypot(j * step + (step - 1) / 2 - cu, i * step + (step - 1) / 2 - cv)
+            assert np.all(dist <= extent + step)
+
+
+@requires_render
+def test_multi_body_far_apart_tracks_as_independent_trackers(templates_cache):
+    """Two bodies whose images cannot meet: no occlusion map is made, and each is tracked exactly as a
+    Tracker of its own would track it."""
+    b1, t1 = templates_cache("drill")
+    b2, t2 = templates_cache("lbracket")
+    T1 = _pose([0.4, 2.2, 0.3], [-0.2, 0.0, 0.9])
+    T2 = _pose([1.0, 0.5, -0.3], [0.16, 0.02, 0.7])
+    img = render_over_photo([b1, b2], [T1, T2], seed=3)
+    mt = MultiTracker([b1, b2], [t1, t2], CAM)
+    assert mt.occlusion_maps([T1, T2]) == [None, None]
+    mt.reset(img, [T1, T2])
+    singles = [Tracker(t, CAM, TrackerConfig()) for t in (t1, t2)]
+    for tr, T in zip(singles, (T1, T2)):
+        tr.reset(img, T)
+    start = [T1 @ _pose([0.02, -0.01, 0.0], [0.003, 0.0, 0.0]), T2 @ _pose([0.0, 0.02, 0.01], [0.0, 0.002, 0.0])]
+    got = mt.track(img, start)
+    for r, tr, S in zip(got, singles, start):
+        assert np.array_equal(r.T_camera_body, tr.track(img, S).T_camera_body)

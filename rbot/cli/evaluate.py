@@ -199,8 +199,12 @@ def run(args) -> int:
     if args.strips and args.preset != "static":
         write_strips(res, ds, out, factory)
 
-    ms = np.concatenate([r.per_frame["ms"] for r in res if r.variant != MODELED] or [[0.0]])
-    print(f"time per frame (one body): median {np.median(ms):.2f} ms, p95 {np.percentile(ms, 95):.2f} ms; report in {out}")
+    for label_, runs in (("one body", [r for r in res if r.variant != MODELED]),
+                         ("the body and the occluder, modeled", [r for r in res if r.variant == MODELED])):
+        if runs:
+            ms = np.concatenate([r.per_frame["ms"] for r in runs])
+            print(f"time per frame ({label_}): median {np.median(ms):.2f} ms, p95 {np.percentile(ms, 95):.2f} ms")
+    print(f"report in {out}")
     return 0
 
 
