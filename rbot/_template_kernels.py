@@ -17,7 +17,6 @@ from numba import njit
 
 GRID = 64
 _GRID_SHIFT = 0.3819660112501051  # 2 - golden ratio
-_MAX_CROSS = 1024  # crossings of one line with one cell's edges (a cell holds a few edges)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -218,7 +217,7 @@ def _first_change(sil, v, pu, pv, du, dv, length, buf_l, buf_d):
         for t in range(cell_start[v, ci], cell_start[v, ci + 1]):
             k = items[t]
             ok, lam, s = _crossing(seg, k, pu, pv, du, dv)
-            if ok and lam >= lam_in and lam < lam_out and nb < _MAX_CROSS:
+            if ok and lam >= lam_in and lam < lam_out:
                 q = nb  # insertion into the sorted buffer
                 while q > 0 and buf_l[q - 1] > lam:
                     buf_l[q] = buf_l[q - 1]
@@ -245,13 +244,23 @@ def _first_change(sil, v, pu, pv, du, dv, length, buf_l, buf_d):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _crossing_buffers(sil):
+    """Buffers for the crossings of a line with one cell's edges: as many as the fullest cell holds."""
+    cell_start = sil[2]
+    most = 1
+    for v in range(cell_start.shape[0]):
+        for c in range(cell_start.shape[1] - 1):
+            most = max(most, cell_start[v, c + 1] - cell_start[v, c])
+    return np.empty(most), np.empty(most, np.int64)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def first_change(view, p, d, length, sil):
     """(M,) distance lam in [0, length[m]) along the unit direction d[m] from p[m] at which
     "covered" first differs from its value at p[m]; inf if it does not before length[m] or the
     line leaves the view's grid (beyond it nothing is covered)."""
     out = np.empty(len(view))
-    buf_l = np.empty(_MAX_CROSS)
-    buf_d = np.empty(_MAX_CROSS, np.int64)
+    buf_l, buf_d = _crossing_buffers(sil)
     for m in range(len(view)):
         out[m] = _first_change(sil, view[m], p[m, 0], p[m, 1],
                                d[m, 0], d[m, 1], length[m], buf_l, buf_d)
@@ -268,8 +277,7 @@ def refine_candidates(view, q, tan, chord_half, bracket, accept_eps, min_chord, 
     M = len(view)
     ok = np.zeros(M, np.bool_)
     n_out = np.zeros((M, 2))
-    buf_l = np.empty(_MAX_CROSS)
-    buf_d = np.empty(_MAX_CROSS, np.int64)
+    buf_l, buf_d = _crossing_buffers(sil)
     for m in range(M):
         v = view[m]
         qu, qv = q[m, 0], q[m, 1]

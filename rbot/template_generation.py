@@ -48,11 +48,12 @@ class _Silhouettes:
     """The silhouettes of a chunk of views (local index 0..K-1), answering coverage queries. The
     kernels release the GIL: with a thread pool, views and big query batches are split over it."""
 
-    def __init__(self, edges: _MeshEdges, R_bc, centres, focal, half_image, pool=None):
+    def __init__(self, edges: _MeshEdges, R_bc, centres, focal, half_image, pool=None, n_threads: int = 1):
         from . import _template_kernels as kernels  # numba: imported when templates are made, not by `import rbot`
 
         self.kernels = kernels
         self.pool = pool
+        self.n_threads = n_threads
 
         def one(k):
             return kernels.view_silhouette(edges.V, edges.F, edges.face_edge, edges.face_orient, edges.edges,
@@ -80,7 +81,7 @@ class _Silhouettes:
         n = len(arrays[0])
         if self.pool is None or n < _PARALLEL_MIN:
             return fn(*arrays, *rest)
-        cuts = np.linspace(0, n, self.pool._max_workers + 1).astype(int)
+        cuts = np.linspace(0, n, self.n_threads + 1).astype(int)
         futures = [self.pool.submit(fn, *(a[i:j] for a in arrays), *rest) for i, j in zip(cuts[:-1], cuts[1:])]
         out = [f.result() for f in futures]
         if isinstance(out[0], tuple):
@@ -163,7 +164,7 @@ def generate_templates(body, config: TemplateConfig = TemplateConfig(), progress
     try:
         first_rate = 0.7  # expected share of candidates accepted; then the previous chunk's first round's
         for chunk in chunks:
-            sil = _Silhouettes(edges, R_bc[chunk], centres[chunk], focal, half_image, pool)
+            sil = _Silhouettes(edges, R_bc[chunk], centres[chunk], focal, half_image, pool, n_threads)
             local = range(len(chunk))
             rngs = [np.random.default_rng([config.seed, int(i)]) for i in chunk]
             accepted = [[] for _ in local]  # per local view: lists of (X_cam, q, n) arrays
