@@ -33,8 +33,9 @@ MAX_DISAGREEMENT_M = 0.03
 MAX_DISAGREEMENT_DEG = 10.0
 TRUSTED_M, TRUSTED_DEG = 0.01, 5.0  # a confident track this close to a correction keeps its own motion
 VERIFY_MARGIN = 0.05  # a disagreeing correction is applied if re-tracking from it scores at least this close
-CATCH_UP_LINES = 32  # lines and iterations per frame when re-tracking kept frames (the current frame: all)
+CATCH_UP_LINES = 32  # lines and iterations per frame when re-tracking kept frames
 CATCH_UP_ITERATIONS = 3
+CATCH_UP_FINAL_LINES = 100  # the current frame: all iterations with these lines (the next track() refines)
 
 
 class PoseHistory:
@@ -135,7 +136,7 @@ def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> Co
     since = [c for i, _, c in h.frames if i > frame_index]
     trusted = (conf_k >= CONFIDENT and min(since, default=1.0) >= CONFIDENT
                and d_m <= TRUSTED_M and d_deg <= TRUSTED_DEG)
-    rt = None if trusted else _retrack(tracker, T_c, int(frame_index), T_now)
+    rt = None if trusted else _retrack(tracker, T_c, int(frame_index), T_now, with_live=disagrees)
     if disagrees:
         # not applied blindly: only when the current frame scores the track re-made from it about as
         # high as the tracker's own (a pose the image cannot tell apart, e.g. a flip of a flat body)
@@ -164,11 +165,11 @@ class _Retracked:
     poses: dict  # frame index -> T_camera_body, k..now
     confidence: float  # of the re-tracked current pose, on the current frame
     reapplied_confidence: float  # of T_c T_k^-1 T_now
-    live_confidence: float  # of the tracker's own current pose
+    live_confidence: float  # of the tracker's own current pose (nan when not asked for)
 
 
-def _catch_up_method(tracker):
-    """The tracker's method with CATCH_UP_LINES lines (cached on the tracker)."""
+def _catch_up_methods(tracker):
+    """The tracker's method with CATCH_UP_LINES and with CATCH_UP_FINAL_LINES lines (cached on the tracker)."""
     from dataclasses import replace
 
     from .method import Method
@@ -176,14 +177,16 @@ def _catch_up_method(tracker):
     cached = getattr(tracker, "_catch_up", None)
     if cached is None or cached[0] is not tracker.method:
         cfg = tracker.config
-        n = min(CATCH_UP_LINES, cfg.n_lines)
-        small = Method(tracker.templates, tracker.intrinsics,
-                       replace(cfg, n_lines=n, min_valid_lines=min(cfg.min_valid_lines, n)))
+        small = []
+        for lines in (CATCH_UP_LINES, CATCH_UP_FINAL_LINES):
+            n = min(lines, cfg.n_lines)
+            small.append(Method(tracker.templates, tracker.intrinsics,
+                                replace(cfg, n_lines=n, min_valid_lines=min(cfg.min_valid_lines, n))))
         cached = tracker._catch_up = (tracker.method, small)
     return cached[1]
 
 
-def _retrack(tracker, T_c, k: int, T_now):
+def _retrack(tracker, T_c, k: int, T_now, with_live: bool):
     """_Retracked: the poses re-tracked from T_c over the kept frames k+1..now and the current
     frame's confidence in them, in the re-applied pose and in the tracker's own; None when a frame
     since k is not kept or the re-tracked pose leaves too few lines."""
@@ -191,22 +194,22 @@ def _retrack(tracker, T_c, k: int, T_now):
     if not frames:
         return None
     cfg = tracker.config
-    method = _catch_up_method(tracker)
+    light, final_method = _catch_up_methods(tracker)
     poses = {k: T_c}
     T_prev, T = None, T_c
     for j, frame in enumerate(frames, k + 1):
         start = T if T_prev is None else T @ invert(T_prev) @ T  # constant velocity of the re-tracked poses
-        if j < k + len(frames):  # frames in between: a lighter pass (CATCH_UP_LINES, CATCH_UP_ITERATIONS)
-            T_new = tracker.backend.iterations(method, tracker.histograms, frame, start,
-                                               range(min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
-                                               tracker.occlusion, tracker.timers, True)[0]
-        else:  # the current frame: the tracker's own iterations
-            T_new = tracker.iterate(frame, start, range(cfg.n_corr_iterations))[0]
+        last = j == k + len(frames)  # the current frame: all iterations, CATCH_UP_FINAL_LINES lines
+        T_new = tracker.backend.iterations(final_method if last else light, tracker.histograms, frame, start,
+                                           range(cfg.n_corr_iterations if last else
+                                                 min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
+                                           tracker.occlusion, tracker.timers, True)[0]
         T_prev, T = T, T_new
         poses[j] = T
     reapplied = T_c @ invert(tracker.history.at(k)[0]) @ T_now
-    (r, final), (r_re, _), (r_live, _) = (tracker.evaluate(frames[-1], P, P, 0) for P in (T, reapplied, T_now))
+    (r, final), (r_re, _) = (tracker.evaluate(frames[-1], P, P, 0) for P in (T, reapplied))
     if final is None:
         return None
+    live = tracker.evaluate(frames[-1], T_now, T_now, 0)[0].confidence if with_live else float("nan")
     poses[tracker.history.index] = final
-    return _Retracked(poses, r.confidence, r_re.confidence, r_live.confidence)
+    return _Retracked(poses, r.confidence, r_re.confidence, live)

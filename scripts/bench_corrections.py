@@ -24,13 +24,14 @@ from rbot.config import TRACK_DEFAULTS
 
 
 def run(factory, ds, obj, variant, delay, every, force, axis, n_frames=None, corrections=True):
-    """One no-reset run: (per-frame success (N-1,), applied, refused, correction ms list)."""
+    """One no-reset run: (per-frame success (N-1,), applied, refused, correction ms list, ms of the
+    corrections that re-tracked)."""
     poses = ds.poses_of(obj, variant)
     n = len(poses) if n_frames is None else min(n_frames, len(poses))
     tracker = factory(ds, obj, variant)
     tracker.reset(ds.frame(obj, variant, 0), poses[0])
     T = poses[0]
-    ok, cost, applied, refused = [], [], 0, 0
+    ok, cost, cost_rt, applied, refused = [], [], [], 0, 0
     start = delay + every
     for i in range(1, n):
         T = tracker.track(ds.frame(obj, variant, i), T).T_camera_body
@@ -38,6 +39,8 @@ def run(factory, ds, obj, variant, delay, every, force, axis, n_frames=None, cor
             t0 = time.perf_counter()
             c = tracker.correct(poses[i - delay], i - delay, force=force)
             cost.append(1000 * (time.perf_counter() - t0))
+            if c.retracked:
+                cost_rt.append(cost[-1])
             applied += c.applied
             refused += not c.applied
             T = c.T_camera_body
@@ -45,7 +48,7 @@ def run(factory, ds, obj, variant, delay, every, force, axis, n_frames=None, cor
         if axis is not None:
             e_r = symmetric_rotation_error_deg(T[:3, :3], poses[i][:3, :3], axis)
         ok.append(e_t <= 0.05 and e_r <= 5.0)
-    return np.array(ok), applied, refused, cost
+    return np.array(ok), applied, refused, cost, cost_rt
 
 
 def main():
@@ -68,27 +71,34 @@ def main():
           f"--delay {args.delay} --every {args.every} --correction-frames {args.correction_frames}"
           f"{' --force' if args.force else ''}"
           f"{''.join(' --symmetry ' + s for s in args.symmetry)}`; variants {args.variants}")
-    print("| object | no corrections | with corrections | applied / refused | cost per correction median / max (ms) |\n"
-          "|---|---|---|---|---|")
-    all_plain, all_corr, all_cost = [], [], []
+    print("| object | no corrections | with corrections | applied / refused | cost per correction median / max (ms) | "
+          "re-tracking ones: count, median / max (ms) |\n|---|---|---|---|---|---|")
+    all_plain, all_corr, all_cost, all_rt = [], [], [], []
     for obj in ds.objects:
-        plain, corr, cost, app, ref = [], [], [], 0, 0
+        plain, corr, cost, rt, app, ref = [], [], [], [], 0, 0
         for v in args.variants:
             axis = symmetry.get(obj)
-            plain.append(run(factory, ds, obj, v, args.delay, args.every, args.force, axis, args.frames, False)[0])
-            ok, a, r, c = run(factory, ds, obj, v, args.delay, args.every, args.force, axis, args.frames)
+            plain.append(run(factory, ds, obj, v, args.delay, args.every, args.force, axis, args.frames,
+                             corrections=False)[0])
+            ok, a, r, c, c_rt = run(factory, ds, obj, v, args.delay, args.every, args.force, axis, args.frames)
             corr.append(ok)
             cost += c
+            rt += c_rt
             app, ref = app + a, ref + r
         p, q = np.concatenate(plain), np.concatenate(corr)
         all_plain.append(p)
         all_corr.append(q)
         all_cost += cost
+        all_rt += rt
         print(f"| {obj}{' (symmetric)' if obj in symmetry else ''} | {100 * p.mean():.1f} % | {100 * q.mean():.1f} % | "
-              f"{app} / {ref} | {np.median(cost):.2f} / {max(cost):.2f} |")
+              f"{app} / {ref} | {np.median(cost):.2f} / {max(cost):.2f} | {_spread(rt)} |")
     p, q = np.concatenate(all_plain), np.concatenate(all_corr)
     print(f"| **all** | {100 * p.mean():.1f} % | **{100 * q.mean():.1f} %** | | {np.median(all_cost):.2f} / "
-          f"{max(all_cost):.2f} |")
+          f"{max(all_cost):.2f} | {_spread(all_rt)} |")
+
+
+def _spread(ms) -> str:
+    return f"{len(ms)}, {np.median(ms):.2f} / {max(ms):.2f}" if ms else "0"
 
 
 if __name__ == "__main__":
