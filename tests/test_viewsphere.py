@@ -40,3 +40,17 @@ def test_look_at_and_fallback():
 def test_bad_n():
     with pytest.raises(InputError):
         view_directions(-1)
+
+
+def test_look_at_rotations_batch():
+    """The batch version (template generation) gives rotations looking at the origin with
+    DOWN_REFERENCE as image down, also for views along DOWN_REFERENCE (the fallback)."""
+    from rbot.viewsphere import DOWN_REFERENCE, look_at_rotations
+
+    d = np.vstack([view_directions(2), [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]])
+    R = look_at_rotations(d)
+    for p, Rk in zip(d, R):
+        assert np.allclose(Rk.T @ Rk, np.eye(3), atol=1e-12) and np.isclose(np.linalg.det(Rk), 1.0)
+        assert np.allclose(Rk[:, 2], -p)  # the camera looks at the body origin
+        if abs(p @ DOWN_REFERENCE) < 0.999:
+            assert Rk[:, 1] @ DOWN_REFERENCE > 0  # image down is the reference's side
