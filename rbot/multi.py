@@ -122,6 +122,21 @@ class MultiTracker:
                                   or (np.hypot(db[0] - do[0], db[1] - do[1]) < db[2] + do[2] + pad and not behind))
         return near
 
+    def _body(self, body) -> Tracker:
+        if isinstance(body, bool) or not isinstance(body, (int, np.integer)) or not 0 <= body < self.n_bodies:
+            raise InputError(f"body must be a body index in 0..{self.n_bodies - 1}, got {body!r}")
+        return self.trackers[int(body)]
+
+    def initialize(self, frame, body: int, box, **kwargs):
+        """Tracker.initialize for body `body` alone (the other bodies are not used in the search):
+        its pose in `box`, and that body reset there (rbot.initialize)."""
+        return self._body(body).initialize(frame, box, **kwargs)
+
+    def correct(self, body: int, T_camera_body, frame_index: int, force: bool = False):
+        """Tracker.correct for body `body`: a late pose for an earlier frame (rbot.corrections; with
+        TrackerConfig.correction_frames it re-tracks that body alone over the kept frames)."""
+        return self._body(body).correct(T_camera_body, frame_index, force)
+
     def refine(self, frame, poses) -> list:
         """track() on the frame of the last reset()/track(): no prediction, not taken for motion."""
         return self.track(frame, poses, _refine=True)
@@ -155,4 +170,4 @@ class MultiTracker:
         finally:
             for tr in self.trackers:
                 tr.occlusion = None
-        return [tr._remember(r, _refine) for tr, r in zip(self.trackers, results)]  # recovery: single-body only
+        return [tr._remember(r, _refine, frame) for tr, r in zip(self.trackers, results)]  # recovery: single-body only

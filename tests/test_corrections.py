@@ -154,3 +154,36 @@ def test_a_correction_against_a_confident_track_is_checked_on_the_image(scene):
     r = tr.correct(far, 1)
     assert not r.applied and "disagrees with a confident track" in r.reason and "scores" in r.reason
     assert pose_errors(tr.history.at(3)[0], T)[0] < 0.005  # the track is untouched
+
+
+@requires_render
+def test_multi_tracker_starts_and_corrects_one_body(templates_cache):
+    """MultiTracker.initialize finds one body in its box; MultiTracker.correct moves that body only."""
+    from conftest import render_over_photo
+    from rbot import MultiTracker
+    from test_tracker import _pose
+
+    b1, t1 = templates_cache("drill")
+    b2, t2 = templates_cache("lbracket")
+    T1 = _pose([0.4, 2.2, 0.3], [-0.2, 0.0, 0.9])
+    T2 = _pose([1.0, 0.5, -0.3], [0.16, 0.02, 0.7])
+    img = render_over_photo([b1, b2], [T1, T2], seed=3)
+    mt = MultiTracker([b1, b2], [t1, t2], CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=4))
+    mt.reset(img, [T1, T2])
+    X = T1[:3, :3] @ t1.centers[t1.closest_view(T1)].T + T1[:3, 3:4]  # the drill's box: its contour there
+    u, v = CAM.fx * X[0] / X[2] + CAM.cx, CAM.fy * X[1] / X[2] + CAM.cy
+    box = (u.min() - 0.05 * np.ptp(u), v.min() - 0.05 * np.ptp(v), 1.1 * np.ptp(u), 1.1 * np.ptp(v))
+    r = mt.initialize(img, 0, box)
+    e_t, e_r = pose_errors(r.T_camera_body, T1)
+    assert r.found and e_t < 0.01 and e_r < 3.0
+    P = [r.T_camera_body, T2]
+    for _ in range(3):
+        P = [x.T_camera_body for x in mt.track(img, P)]
+    bracket_before = mt.trackers[1].history.at(3)[0].copy()
+    Tc = T1.copy()
+    Tc[1, 3] += 0.005
+    c = mt.correct(0, Tc, 1)
+    assert c.applied and np.allclose(c.T_camera_body[:3, 3] - P[0][:3, 3], [0, 0.005, 0], atol=2e-3)
+    assert np.array_equal(mt.trackers[1].history.at(3)[0], bracket_before)  # the other body is untouched
+    with pytest.raises(InputError, match="body index"):
+        mt.correct(2, Tc, 1)
