@@ -136,7 +136,7 @@ def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> Co
     since = [c for i, _, c in h.frames if i > frame_index]
     trusted = (conf_k >= CONFIDENT and min(since, default=1.0) >= CONFIDENT
                and d_m <= TRUSTED_M and d_deg <= TRUSTED_DEG)
-    rt = None if trusted else _retrack(tracker, T_c, int(frame_index), T_now, with_live=disagrees)
+    rt = None if trusted else _retrack(tracker, T_c, int(frame_index), T_now, D @ T_now, with_live=disagrees)
     if disagrees:
         # not applied blindly: only when the current frame scores the track re-made from it about as
         # high as the tracker's own (a pose the image cannot tell apart, e.g. a flip of a flat body)
@@ -168,33 +168,15 @@ class _Retracked:
     live_confidence: float  # of the tracker's own current pose (nan when not asked for)
 
 
-def _catch_up_methods(tracker):
-    """The tracker's method with CATCH_UP_LINES and with CATCH_UP_FINAL_LINES lines (cached on the tracker)."""
-    from dataclasses import replace
-
-    from .method import Method
-
-    cached = getattr(tracker, "_catch_up", None)
-    if cached is None or cached[0] is not tracker.method:
-        cfg = tracker.config
-        small = []
-        for lines in (CATCH_UP_LINES, CATCH_UP_FINAL_LINES):
-            n = min(lines, cfg.n_lines)
-            small.append(Method(tracker.templates, tracker.intrinsics,
-                                replace(cfg, n_lines=n, min_valid_lines=min(cfg.min_valid_lines, n))))
-        cached = tracker._catch_up = (tracker.method, small)
-    return cached[1]
-
-
-def _retrack(tracker, T_c, k: int, T_now, with_live: bool):
+def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
     """_Retracked: the poses re-tracked from T_c over the kept frames k+1..now and the current
-    frame's confidence in them, in the re-applied pose and in the tracker's own; None when a frame
-    since k is not kept or the re-tracked pose leaves too few lines."""
+    frame's confidence in them, in the re-applied pose `reapplied` and in the tracker's own T_now;
+    None when a frame since k is not kept or the re-tracked pose leaves too few lines."""
     frames = tracker.history.frames_since(k)
     if not frames:
         return None
     cfg = tracker.config
-    light, final_method = _catch_up_methods(tracker)
+    light, final_method = (tracker.method.with_lines(n) for n in (CATCH_UP_LINES, CATCH_UP_FINAL_LINES))
     poses = {k: T_c}
     T_prev, T = None, T_c
     for j, frame in enumerate(frames, k + 1):
@@ -206,7 +188,6 @@ def _retrack(tracker, T_c, k: int, T_now, with_live: bool):
                                            tracker.occlusion, tracker.timers, True)[0]
         T_prev, T = T, T_new
         poses[j] = T
-    reapplied = T_c @ invert(tracker.history.at(k)[0]) @ T_now
     (r, final), (r_re, _) = (tracker.evaluate(frames[-1], P, P, 0) for P in (T, reapplied))
     if final is None:
         return None

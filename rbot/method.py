@@ -7,6 +7,7 @@ collects per-stage times for benchmarks (off by default, free when off).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -29,6 +30,17 @@ class Method:
         self.var_min = min_variance(config.function_amplitude, config.function_slope)
         self.scales = np.asarray(config.scales, dtype=np.int64)
         self.sds = np.asarray(config.standard_deviations, dtype=np.float64)
+        self._fewer = {}  # n -> this method on n lines (with_lines)
+
+    def with_lines(self, n: int) -> "Method":
+        """This method on its first min(n, n_lines) lines, min_valid_lines clipped to them: the
+        cheap passes (pose-search prescoring, re-tracking kept frames). Made once per n."""
+        n = min(int(n), self.config.n_lines)
+        if n not in self._fewer:
+            cfg = self.config
+            self._fewer[n] = Method(self.templates, self.intrinsics,
+                                    replace(cfg, n_lines=n, min_valid_lines=min(cfg.min_valid_lines, n)))
+        return self._fewer[n]
 
     def line_weights(self, lines, i: int) -> np.ndarray:
         """(M,) weight of each line in correspondence iteration i: 1 (SRT3D), or ICG's

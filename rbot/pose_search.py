@@ -12,13 +12,12 @@ re-detection (rbot.recovery.GlobalSearch) and of starting from a 2D box.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import InputError
 from .geometry import exp_so3
-from .method import Method
 from .viewsphere import look_at_rotation, view_directions
 
 
@@ -136,10 +135,7 @@ class PoseSearch:
                  prescore_scale: int = 4, refine: int = 4, depth_scales=(1.0,)):
         self.tracker = tracker
         self.R = rotations(n_divides, n_inplane)
-        cfg = tracker.config
-        self.method_small = Method(tracker.templates, tracker.intrinsics,
-                                   replace(cfg, n_lines=min(prescore_lines, cfg.n_lines),
-                                           min_valid_lines=min(cfg.min_valid_lines, prescore_lines)))
+        self.method_small = tracker.method.with_lines(prescore_lines)
         self.prescore_scale = prescore_scale
         self.refine = refine
         self.depth_scales = tuple(depth_scales)

@@ -40,8 +40,8 @@ class _MeshEdges:
         self.F = np.ascontiguousarray(mesh.faces, dtype=np.int64)
         self.edges = np.ascontiguousarray(mesh.edges_unique, dtype=np.int64)
         self.face_edge = np.ascontiguousarray(np.asarray(mesh.edges_unique_inverse, dtype=np.int64).reshape(-1, 3))
-        first = self.F[:, [0, 1, 2]]
-        self.face_orient = np.where(self.edges[self.face_edge][..., 0] == first, 1, -1).astype(np.int64)
+        # face edge k of face f starts at vertex F[f, k]: +1 where the unique edge starts there too
+        self.face_orient = np.where(self.edges[self.face_edge][..., 0] == self.F, 1, -1).astype(np.int64)
 
 
 class _Silhouettes:
