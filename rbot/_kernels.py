@@ -52,6 +52,11 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
     us = np.empty(L, np.int64)
     vs = np.empty(L, np.int64)
     prob = np.empty(D)
+    h_a = np.empty(Lf)  # factor of segment probability p at template position i: h_a[i] + p h_b[i]
+    h_b = np.empty(Lf)
+    for i in range(Lf):
+        h_a[i] = 1.0 - h_f[i]
+        h_b[i] = 2.0 * h_f[i] - 1.0
     for m in range(M):
         ok, x, y, z, nu, nv = _point_in_camera(points, normals_b, m, R, t)
         if not ok:
@@ -73,24 +78,26 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
             n_major, n_minor, c_major, c_minor = nv, nu, cv, cu
         m0 = np.floor(c_major - half + 0.5)
         slope = n_minor / n_major
-        inside = True
+        # pixel j at major coordinate m0 + j (m0 + L - 1 - j against the normal); the minor
+        # coordinate is monotone in it, so the line is inside the image iff both ends are
+        first = m0 if n_major > 0 else m0 + (L - 1)
+        step = 1.0 if n_major > 0 else -1.0
+        last = first + step * (L - 1)
+        lo_mi = np.floor(c_minor + slope * (first - c_major) + 0.5)
+        hi_mi = np.floor(c_minor + slope * (last - c_major) + 0.5)
+        size_major, size_minor = (W, H) if horizontal else (H, W)
+        if (min(first, last) < 0 or max(first, last) >= size_major
+                or min(lo_mi, hi_mi) < 0 or max(lo_mi, hi_mi) >= size_minor):
+            continue
+        # two passes, pixel coordinates then colour look-ups: the look-ups of a line then issue
+        # independently (one fused pass measured 1.7x slower, bounds checks per pixel 1.6x)
         for j in range(L):
-            if n_major > 0:
-                major = m0 + j
-            else:
-                major = m0 + (L - 1) - j
+            major = first + step * j
             minor = np.floor(c_minor + slope * (major - c_major) + 0.5)
             if horizontal:
-                u, v = major, minor
+                us[j], vs[j] = np.int64(major), np.int64(minor)
             else:
-                u, v = minor, major
-            if u < 0 or u >= W or v < 0 or v >= H:
-                inside = False
-                break
-            us[j] = np.int64(u)
-            vs[j] = np.int64(v)
-        if not inside:
-            continue
+                us[j], vs[j] = np.int64(minor), np.int64(major)
         for j in range(L):
             r = frame[vs[j], us[j], 0] >> shift
             g = frame[vs[j], us[j], 1] >> shift
@@ -116,8 +123,7 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
         for d in range(D):
             acc = 1.0
             for i in range(Lf):
-                p = seg[d + i]
-                acc *= p * h_f[i] + (1.0 - p) * (1.0 - h_f[i])
+                acc *= h_a[i] + seg[d + i] * h_b[i]
             prob[d] = acc
             tot += acc
         mean = 0.0
@@ -238,7 +244,7 @@ def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, 
                 lo = hi - 1
                 if lo < 0 or hi >= D:
                     continue
-                dl = learning_rate * (np.log(prob[q, hi]) - np.log(prob[q, lo])) / var[q]
+                dl = learning_rate * np.log(prob[q, hi] / prob[q, lo]) / var[q]
             kept += 1
             a0 = kk * nu * fx * iz
             a1 = kk * nv * fy * iz
@@ -256,10 +262,13 @@ def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, 
             wh = w / var[q]
             for r in range(6):
                 g[r] += w * dl * J[r]
-                for s in range(6):
+                for s in range(r, 6):
                     A[r, s] += wh * J[r] * J[s]
         if kept < min_valid:
             continue
+        for r in range(1, 6):
+            for s in range(r):
+                A[r, s] = A[s, r]
         for r in range(3):
             A[r, r] += lam_r
             A[r + 3, r + 3] += lam_t
