@@ -37,10 +37,12 @@ _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R, t, fx, fy, cx, cy,
-                scale, n_seg, h_f, D, var_min, min_cont, occl_keep,
-                out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_prob, out_segf, out_xc):
+                scale, n_seg, h_f, D, var_min, min_cont, occl_keep, distributions, segments,
+                out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_prob, out_segf):
     """Valid correspondence lines at pose (R, t) and `scale`; fills the out_ arrays, returns the count.
-    occl_keep (M,) bool: lines allowed by the occlusion test (all True for one body)."""
+    occl_keep (M,) bool: lines allowed by the occlusion test (all True for one body).
+    distributions / segments: whether to fill out_mean, out_var, out_prob (the Newton steps need
+    them) / out_segf (the contour contrast needs it); the others are always filled."""
     H, W = frame.shape[0], frame.shape[1]
     M = points.shape[0]
     L = n_seg * scale
@@ -90,7 +92,7 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
                 or min(lo_mi, hi_mi) < 0 or max(lo_mi, hi_mi) >= size_minor):
             continue
         # two passes, pixel coordinates then colour look-ups: the look-ups of a line then issue
-        # independently (one fused pass measured 1.7x slower, bounds checks per pixel 1.6x)
+        # independently (one fused pass measured 2.8x slower than this, per-pixel bounds checks 1.6x)
         for j in range(L):
             major = first + step * j
             minor = np.floor(c_minor + slope * (major - c_major) + 0.5)
@@ -117,24 +119,29 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
                     bb *= 1.0 - p
                 tot = f + bb
                 seg[s] = f / tot if tot > 0 else 0.5
-        # p(d) = prod_i (P_f h_f(x_i) + P_b h_b(x_i)): factors >= 0.5 - amplitude > 0, at most
-        # distribution_length x function_length of them, far from underflow in float64
-        tot = 0.0
-        for d in range(D):
-            acc = 1.0
-            for i in range(Lf):
-                acc *= h_a[i] + seg[d + i] * h_b[i]
-            prob[d] = acc
-            tot += acc
-        mean = 0.0
-        sq = 0.0
-        for d in range(D):
-            p = prob[d] / tot
-            prob[d] = p
-            r = d - (D - 1) / 2.0
-            mean += p * r
-            sq += p * r * r
-        var = sq - mean * mean
+        if distributions:
+            # p(d) = prod_i (P_f h_f(x_i) + P_b h_b(x_i)): factors >= 0.5 - amplitude > 0, at most
+            # distribution_length x function_length of them, far from underflow in float64
+            tot = 0.0
+            for d in range(D):
+                acc = 1.0
+                for i in range(Lf):
+                    acc *= h_a[i] + seg[d + i] * h_b[i]
+                prob[d] = acc
+                tot += acc
+            mean = 0.0
+            sq = 0.0
+            for d in range(D):
+                p = prob[d] / tot
+                out_prob[count, d] = p
+                r = d - (D - 1) / 2.0
+                mean += p * r
+                sq += p * r * r
+            out_mean[count] = mean
+            out_var[count] = max(sq - mean * mean, var_min)
+        if segments:
+            for s in range(n_seg):
+                out_segf[count, s] = seg[s]
         out_idx[count] = m
         out_c[count, 0] = cu
         out_c[count, 1] = cv
@@ -142,15 +149,6 @@ def build_lines(frame, posterior_f, shift, nbins, points, normals_b, d_f, d_b, R
         out_n[count, 1] = nv
         out_k[count] = abs(n_major) / scale
         out_dr[count] = (m0 + half - c_major) / n_major
-        out_mean[count] = mean
-        out_var[count] = max(var, var_min)
-        for d in range(D):
-            out_prob[count, d] = prob[d]
-        for s in range(n_seg):
-            out_segf[count, s] = seg[s]
-        out_xc[count, 0] = x
-        out_xc[count, 1] = y
-        out_xc[count, 2] = z
         count += 1
     return count
 
@@ -298,6 +296,7 @@ def histogram_counts(frame, shift, nbins, points, normals_b, d_f, d_b, R, t, fx,
     H, W = frame.shape[0], frame.shape[1]
     n_touched = 0
     n_steps = np.int64(np.ceil(lc))
+    bins = np.empty(n_steps, np.int64)
     for m in range(points.shape[0]):
         ok, x, y, z, nu, nv = _point_in_camera(points, normals_b, m, R, t)
         if not ok:
@@ -310,19 +309,30 @@ def histogram_counts(frame, shift, nbins, points, normals_b, d_f, d_b, R, t, fx,
             sign = -1.0 if side == 0 else 1.0
             counts = counts_f if side == 0 else counts_b
             cnt = np.floor(min(d * fpx - 2.0 * lu, lc) + 0.5) if np.isfinite(d) else np.floor(lc + 0.5)
-            for s in range(n_steps):
-                if s >= cnt:
-                    break
+            n = np.int64(min(max(cnt, 0.0), n_steps))
+            if n == 0:
+                continue
+            # the samples lie on a straight line: all inside the image iff both ends are
+            u0 = np.floor(cu + sign * lu * nu + 0.5)
+            v0 = np.floor(cv + sign * lu * nv + 0.5)
+            u1 = np.floor(cu + sign * (lu + n - 1) * nu + 0.5)
+            v1 = np.floor(cv + sign * (lu + n - 1) * nv + 0.5)
+            inside = min(u0, u1) >= 0 and max(u0, u1) < W and min(v0, v1) >= 0 and max(v0, v1) < H
+            k = 0
+            for s in range(n):
                 u = np.floor(cu + sign * (lu + s) * nu + 0.5)
                 v = np.floor(cv + sign * (lu + s) * nv + 0.5)
-                if u < 0 or u >= W or v < 0 or v >= H:
+                if not inside and (u < 0 or u >= W or v < 0 or v >= H):
                     continue
                 ui = np.int64(u)
                 vi = np.int64(v)
                 r = np.int64(frame[vi, ui, 0] >> shift)
                 g = np.int64(frame[vi, ui, 1] >> shift)
                 b = np.int64(frame[vi, ui, 2] >> shift)
-                bin_ = (r * nbins + g) * nbins + b
+                bins[k] = (r * nbins + g) * nbins + b
+                k += 1
+            for s in range(k):
+                bin_ = bins[s]
                 if counts_f[bin_] == 0 and counts_b[bin_] == 0:
                     touched[n_touched] = bin_
                     n_touched += 1
@@ -462,9 +472,8 @@ def score_pose(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, ori
     out_dr = np.empty(n_lines)
     count = build_lines(frame, posterior_f, shift, nbins, centers[v, :n_lines], normals[v, :n_lines],
                         d_f[v, :n_lines], d_b[v, :n_lines], R, t, fx, fy, cx, cy, scale, n_seg, h_f, D,
-                        var_min, min_cont, keep, np.empty(n_lines, np.int64), np.empty((n_lines, 2)),
-                        np.empty((n_lines, 2)), out_k, out_dr, np.empty(n_lines), np.empty(n_lines),
-                        np.empty((n_lines, D)), out_segf, np.empty((n_lines, 3)))
+                        var_min, min_cont, keep, False, True, np.empty(n_lines, np.int64), np.empty((n_lines, 2)),
+                        np.empty((n_lines, 2)), out_k, out_dr, np.empty(0), np.empty(0), np.empty((0, D)), out_segf)
     return v, count, contour_contrast(out_segf, out_k, out_dr, count)
 
 
@@ -545,8 +554,7 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
     out_mean = np.empty(n_lines)
     out_var = np.empty(n_lines)
     out_prob = np.empty((n_lines, D))
-    out_segf = np.empty((n_lines, n_seg))
-    out_xc = np.empty((n_lines, 3))
+    out_segf = np.empty((0, n_seg))
     weight = np.empty(n_lines)
     steps = 0
     for i in range(first, n_corr):
@@ -560,8 +568,8 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
                 keep[m] = not (ok and _covered(occ_depth, occ_step, occ_radius, fx * x / z + cx, fy * y / z + cy, z))
         count = build_lines(frame, posterior_f, shift, nbins, centers[v, :n_lines], normals[v, :n_lines],
                             d_f[v, :n_lines], d_b[v, :n_lines], R, t, fx, fy, cx, cy, scale, n_seg, h_f, D,
-                            var_min, min_cont, keep, out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var,
-                            out_prob, out_segf, out_xc)
+                            var_min, min_cont, keep, True, False, out_idx, out_c, out_n, out_k, out_dr, out_mean,
+                            out_var, out_prob, out_segf)
         if count < min_valid:
             continue
         if sds.shape[0] > 0:

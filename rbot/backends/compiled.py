@@ -46,14 +46,14 @@ class CompiledBackend(Backend):
         points = t.centers64[view, :M]
         D, nseg = cfg.distribution_length, cfg.n_segments
         buf = (np.empty(M, np.int64), np.empty((M, 2)), np.empty((M, 2)), np.empty(M), np.empty(M),
-               np.empty(M), np.empty(M), np.empty((M, D)), np.empty((M, nseg)), np.empty((M, 3)))
+               np.empty(M), np.empty(M), np.empty((M, D)), np.empty((M, nseg)))
         count = _kernels.build_lines(
             frame, h.posterior_f, h.shift, h.n_bins, points, t.normals64[view, :M], t.fg_distances64[view, :M],
             t.bg_distances64[view, :M], T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, scale, nseg,
-            method.h_f, D, method.var_min, cfg.min_continuous_distance, keep, *buf)
+            method.h_f, D, method.var_min, cfg.min_continuous_distance, keep, True, True, *buf)
         if count == 0:
             return None
-        idx, c, n, k, dr, mean, var, prob, segf, _ = (b[:count] for b in buf)
+        idx, c, n, k, dr, mean, var, prob, segf = (b[:count] for b in buf)
         return Lines(points_body=points[idx], center=c, normal=n, k=k, delta_r=dr, mean=mean, variance=var,
                      prob=prob, seg_f=segf, scale=scale)
 
