@@ -490,8 +490,10 @@ def score_poses(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, or
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def rasterise_depth(vertices, faces, R, t, fx, fy, cx, cy, step, out):
-    """rbot.occlusion.rasterise_depth_numpy, compiled: the same cells, tests and depths."""
+def rasterise_depth(vertices, faces, R, t, fx, fy, cx, cy, step, out, front_only=False):
+    """rbot.occlusion.rasterise_depth_numpy, compiled: the same cells, tests and depths.
+    front_only: skip the faces turned away from the camera (positive image-plane area), which a
+    closed mesh with outward faces hides behind its front faces."""
     n = vertices.shape[0]
     u = np.empty(n)
     v = np.empty(n)
@@ -512,7 +514,7 @@ def rasterise_depth(vertices, faces, R, t, fx, fy, cx, cy, step, out):
             continue
         u0, u1, u2, v0, v1, v2 = u[a], u[b], u[c], v[a], v[b], v[c]
         area = (u1 - u0) * (v2 - v0) - (v1 - v0) * (u2 - u0)
-        if area == 0.0:
+        if area == 0.0 or (front_only and area > 0.0):
             continue
         j0 = max(np.int64(np.ceil((min(u0, u1, u2) - off) / step)), 0)
         j1 = min(np.int64(np.floor((max(u0, u1, u2) - off) / step)), w - 1)

@@ -8,13 +8,15 @@ are then independent, and each runs its fused compiled loop.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .camera import Intrinsics
 from .config import TrackerConfig
 from .errors import InputError
 from .geometry import check_pose
-from .occlusion import OcclusionMap, grid_shape
+from .occlusion import OcclusionMap, front_faces_suffice, grid_shape
 from .tracker import Tracker, TrackResult
 
 
@@ -23,10 +25,12 @@ class MultiTracker:
     one body is dropped when its centre (or a point occlusion_dilation_px away, 5-point cross)
     falls where another body is nearer the camera, in a depth image of the other bodies at their
     predicted poses rasterised once per frame (cells of depth_cell_px px). Motion prediction works
-    per body; the recovery search is single-body only (Tracker)."""
+    per body; the recovery search is single-body only (Tracker).
+    threads: how many bodies are tracked at once after the depth images are made (each body's
+    tracker on one thread; the compiled kernels release the GIL); the results do not depend on it."""
 
     def __init__(self, bodies, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig(),
-                 depth_cell_px: int = 4):
+                 depth_cell_px: int = 4, threads: int = 1):
         if len(bodies) != len(templates) or not bodies:
             raise InputError(f"MultiTracker needs one templates object per body, got {len(bodies)} bodies and "
                              f"{len(templates)} templates")
@@ -36,6 +40,10 @@ class MultiTracker:
                              "TrackerConfig for all, or a list with one per body")
         if isinstance(depth_cell_px, bool) or not isinstance(depth_cell_px, (int, np.integer)) or not 1 <= depth_cell_px <= 32:
             raise InputError(f"depth_cell_px must be an integer in 1..32 (pixels per depth-image cell), got {depth_cell_px!r}")
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= 64:
+            raise InputError(f"threads must be an integer in 1..64 (bodies tracked at once), got {threads!r}")
+        self.threads = int(threads)
+        self._pool = None  # a ThreadPoolExecutor, made on the first frame that needs it
         self.bodies = list(bodies)
         self.trackers = [Tracker(t, intrinsics, c) for t, c in zip(templates, configs)]
         for b, t in zip(self.bodies, templates):
@@ -47,6 +55,9 @@ class MultiTracker:
         self._meshes = [(np.ascontiguousarray(m.vertices, dtype=np.float64), np.ascontiguousarray(m.faces, dtype=np.int64))
                         for m in meshes]
         self._radius = [float(np.linalg.norm(V, axis=1).max()) for V, _ in self._meshes]  # bounding spheres (m)
+        # closed meshes with outward faces: their back faces never decide a depth, so they are not rasterised
+        self._closed = [front_faces_suffice(m) for m in meshes]
+        self._depth_buffers = None  # (h, w) per body, reused by track()
 
     @property
     def n_bodies(self) -> int:
@@ -72,23 +83,33 @@ class MultiTracker:
         for k in idx:
             self.trackers[k].reset(frame, None if poses is None else poses[k], _prepared=True)
 
-    def depth_images(self, poses) -> list:
+    def depth_images(self, poses, _buffers=None) -> list:
         """(h, w) depth image (metres, inf where empty) of each body at its pose (None: absent)."""
         shape = grid_shape(self.intrinsics, self.depth_cell_px)
         out = []
-        for (V, F), T, tr in zip(self._meshes, poses, self.trackers):
-            d = np.full(shape, np.inf)
+        for k, ((V, F), closed, T, tr) in enumerate(zip(self._meshes, self._closed, poses, self.trackers)):
+            if _buffers is None:
+                d = np.full(shape, np.inf)
+            else:  # track(): the images live only during the call, so they are reused across frames
+                d = _buffers[k]
+                d.fill(np.inf)
             if T is not None:
-                tr.backend.rasterise_depth(V, F, T, self.intrinsics, self.depth_cell_px, d)
+                tr.backend.rasterise_depth(V, F, T, self.intrinsics, self.depth_cell_px, d, front_only=closed)
             out.append(d)
         return out
 
-    def occlusion_maps(self, poses) -> list:
+    def occlusion_maps(self, poses, _reuse: bool = False) -> list:
         """For each body, the OcclusionMap of the other bodies at `poses` (its occlusion test), or
         None when no other body's image can come near it (then nothing is rasterised for it)."""
         near = self._overlapping(poses)
         needed = [any(near[b][o] for b in range(self.n_bodies) if b != o) for o in range(self.n_bodies)]
-        depth = self.depth_images([T if needed[o] else None for o, T in enumerate(poses)])
+        if not any(needed):
+            return [None] * self.n_bodies
+        if _reuse and self._depth_buffers is None:
+            shape = grid_shape(self.intrinsics, self.depth_cell_px)
+            self._depth_buffers = [np.empty(shape) for _ in range(self.n_bodies)]
+        depth = self.depth_images([T if needed[o] else None for o, T in enumerate(poses)],
+                                  self._depth_buffers if _reuse else None)
         maps = []
         for b, tr in enumerate(self.trackers):
             others = [d for o, d in enumerate(depth) if o != b and near[b][o]]
@@ -102,24 +123,26 @@ class MultiTracker:
         their origins, grown by the dilation and two cells) overlap and o's sphere is not wholly
         behind b's; or one of them is too close to the camera to say."""
         cam = self.intrinsics
-        discs = []
+        f = max(cam.fx, cam.fy)
+        discs, depth = [], []
         for T, r in zip(poses, self._radius):
-            z = T[2, 3]
+            x, y, z = T[:3, 3].tolist()  # Python floats: this runs every frame on a few numbers
+            depth.append(z)
             if z - r <= 1e-3:
                 discs.append(None)
                 continue
             # every point of the sphere projects within f r |t| / (z (z - r)) px of the centre's image
-            extent = max(cam.fx, cam.fy) * r * float(np.linalg.norm(T[:3, 3])) / (z * (z - r))
-            discs.append((cam.fx * T[0, 3] / z + cam.cx, cam.fy * T[1, 3] / z + cam.cy, extent))
+            extent = f * r * math.sqrt(x * x + y * y + z * z) / (z * (z - r))
+            discs.append((cam.fx * x / z + cam.cx, cam.fy * y / z + cam.cy, extent))
         pad = max(tr.config.occlusion_dilation_px for tr in self.trackers) + 2 * self.depth_cell_px
         near = [[False] * self.n_bodies for _ in range(self.n_bodies)]
         for b in range(self.n_bodies):
             for o in range(self.n_bodies):
                 if o != b:
                     db, do = discs[b], discs[o]
-                    behind = poses[o][2, 3] - self._radius[o] > poses[b][2, 3] + self._radius[b]
+                    behind = depth[o] - self._radius[o] > depth[b] + self._radius[b]
                     near[b][o] = (db is None or do is None
-                                  or (np.hypot(db[0] - do[0], db[1] - do[1]) < db[2] + do[2] + pad and not behind))
+                                  or (math.hypot(db[0] - do[0], db[1] - do[1]) < db[2] + do[2] + pad and not behind))
         return near
 
     def _body(self, body) -> Tracker:
@@ -157,16 +180,33 @@ class MultiTracker:
                 results[k] = TrackResult(T0[k], 0, 0.0, True, 0)
         active = [k for k in range(self.n_bodies) if results[k] is None]
         t0 = self.trackers[0].timers.tic()
-        maps = self.occlusion_maps(start)  # the others at their predicted poses, once per frame
+        maps = self.occlusion_maps(start, _reuse=True)  # the others at their predicted poses, once per frame
         self.trackers[0].timers.toc("occlusion", t0)
+
+        def one_body(k):  # touches body k's tracker only: bodies can run on threads of their own
+            tr = self.trackers[k]
+            tr.occlusion = maps[k]
+            T, n = tr.iterate(frame, start[k], range(tr.config.n_corr_iterations))
+            results[k], T_final = tr.evaluate(frame, T0[k], T, n)
+            if T_final is not None:
+                tr.update_colour_model(frame, T_final)
+
         try:
-            for k in active:
-                tr = self.trackers[k]
-                tr.occlusion = maps[k]
-                T, n = tr.iterate(frame, start[k], range(tr.config.n_corr_iterations))
-                results[k], T_final = tr.evaluate(frame, T0[k], T, n)
-                if T_final is not None:
-                    tr.update_colour_model(frame, T_final)
+            if self.threads > 1 and len(active) > 1:
+                if self._pool is None:
+                    from concurrent.futures import ThreadPoolExecutor
+
+                    self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="rbot-body")
+                # bodies in turn over the calling thread and threads - 1 helpers
+                lanes = [active[i::self.threads] for i in range(self.threads)]
+                futures = [self._pool.submit(lambda ks: [one_body(k) for k in ks], lane) for lane in lanes[1:] if lane]
+                for k in lanes[0]:
+                    one_body(k)
+                for f in futures:
+                    f.result()  # re-raises a body's exception here
+            else:
+                for k in active:
+                    one_body(k)
         finally:
             for tr in self.trackers:
                 tr.occlusion = None

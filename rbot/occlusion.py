@@ -43,10 +43,18 @@ class OcclusionMap:
         return ~covered
 
 
-def rasterise_depth_numpy(vertices, faces, T, intrinsics, step: int, out: np.ndarray) -> None:
+def front_faces_suffice(mesh) -> bool:
+    """True for a closed mesh with consistent outward faces (trimesh.Trimesh): its back faces are
+    hidden behind its front faces, so rasterising the front faces alone gives the same depth."""
+    return bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0)
+
+
+def rasterise_depth_numpy(vertices, faces, T, intrinsics, step: int, out: np.ndarray, front_only: bool = False) -> None:
     """Reference rasteriser: the depth of the mesh (body-frame vertices (N, 3), faces (F, 3)) at
     pose T into `out` (h, w) (minimum with what is there). Triangles with a vertex closer than 1 mm
-    to the camera plane are skipped."""
+    to the camera plane are skipped; with front_only, so are those turned away from the camera
+    (positive area in the image, u right and v down: the back faces of a mesh with outward faces,
+    hidden behind its front faces when it is closed)."""
     cam = intrinsics
     X = vertices @ T[:3, :3].T + T[:3, 3]
     z = X[:, 2]
@@ -58,7 +66,7 @@ def rasterise_depth_numpy(vertices, faces, T, intrinsics, step: int, out: np.nda
     for a, b, c in faces[(z[faces] > 1e-3).all(axis=1)]:
         u0, u1, u2, v0, v1, v2 = u[a], u[b], u[c], v[a], v[b], v[c]
         area = (u1 - u0) * (v2 - v0) - (v1 - v0) * (u2 - u0)
-        if area == 0.0:
+        if area == 0.0 or (front_only and area > 0.0):
             continue
         j0 = max(int(np.ceil((min(u0, u1, u2) - off) / step)), 0)
         j1 = min(int(np.floor((max(u0, u1, u2) - off) / step)), w - 1)

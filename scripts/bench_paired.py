@@ -3,10 +3,13 @@ trackers on the same frames, their track() calls alternated (A B, then B A on th
 that the drift of this VM's speed (up to 2x within minutes) falls on both alike. Reports the mean
 and median per-frame difference with a bootstrap 95 % interval.
 
-Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain] [--b prediction|defaults|two-bodies]
-       [--frames 200] [--passes 3]
+Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain] [--b prediction|defaults|two-bodies|two-trackers]
+       [--frames 200] [--passes 3] [--threads N]
 ROOT: rendered RBOT-style sequences (a_regular of every object; for --b two-bodies the d_occlusion
-frames, A one body and B a MultiTracker of the body and the occluder, as d_occlusion_modeled). Each
+frames, A one body and B a MultiTracker of the body and the occluder, as d_occlusion_modeled; for
+--b two-trackers B is two independent Trackers of the same two bodies, without occlusion: the
+floor that a MultiTracker's occlusion handling adds to; --threads N: the MultiTracker tracks its
+bodies on N threads). Each
 tracker follows the RBOT protocol on its own (reset to the truth when 5 cm off); the first 20
 frames of a pass are not timed.
 """
@@ -19,11 +22,26 @@ import time
 
 import numpy as np
 
+from rbot import Tracker
 from rbot.bench.dataset import RbotDataset
 from rbot.cli import make_tracker_factory
 from rbot.config import TRACK_DEFAULTS
 
 CONFIGS = {"plain": {}, "prediction": dict(motion_prediction=True), "defaults": dict(TRACK_DEFAULTS)}
+
+
+class _Independent:
+    """Two Trackers side by side, with a MultiTracker's track / reset: the cost without occlusion."""
+
+    def __init__(self, trackers):
+        self.trackers = trackers
+
+    def track(self, frame, poses):
+        return [tr.track(frame, T) for tr, T in zip(self.trackers, poses)]
+
+    def reset(self, frame, poses):
+        for tr, T in zip(self.trackers, poses):
+            tr.reset(frame, T)
 
 
 def _step(tr, frame, T, truth):
@@ -43,14 +61,15 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("root")
     ap.add_argument("--a", default="plain", choices=sorted(CONFIGS))
-    ap.add_argument("--b", default="prediction", choices=sorted(CONFIGS) + ["two-bodies"])
+    ap.add_argument("--b", default="prediction", choices=sorted(CONFIGS) + ["two-bodies", "two-trackers"])
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--passes", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1, help="--b two-bodies: MultiTracker(threads=N)")
     args = ap.parse_args()
     ds = RbotDataset(args.root)
     gt = ds.poses_first
     fa = make_tracker_factory("srt3d", **CONFIGS[args.a])
-    two = args.b == "two-bodies"
+    two = args.b in ("two-bodies", "two-trackers")
     fb = make_tracker_factory("srt3d", **CONFIGS[args.a if two else args.b])
     variant = "d_occlusion" if two else "a_regular"
     ta, tb = [], []
@@ -58,7 +77,13 @@ def main():
         for o in ds.objects:
             frames = [ds.frame(o, variant, i) for i in range(args.frames)]
             A = fa(ds, o, variant)
-            B = fb(ds, o, "d_occlusion_modeled" if two else variant)
+            if args.b == "two-trackers":
+                _, t2 = fb.templates_of(ds, ds.occluder_mesh_path(), "occluder")
+                B = _Independent([fb(ds, o, variant), Tracker(t2, ds.camera_of(o, variant), fb.config)])
+            else:
+                B = fb(ds, o, "d_occlusion_modeled" if two else variant)
+                if args.threads > 1:
+                    B.threads = args.threads
             gb = [[a, b] for a, b in zip(gt, ds.poses_second)] if two else gt
             A.reset(frames[0], gt[0])
             B.reset(frames[0], gb[0])

@@ -5,7 +5,7 @@ import pytest
 from rbot import RBOT_INTRINSICS, MultiTracker, TrackerConfig
 from rbot.backends import make_backend, numba_available
 from rbot.errors import InputError
-from rbot.occlusion import OcclusionMap, grid_shape
+from rbot.occlusion import OcclusionMap, front_faces_suffice, grid_shape
 from conftest import requires_render
 from test_tracker import _pose
 
@@ -49,6 +49,33 @@ def test_rasterised_depth_matches_ray_casting(templates_cache, name):
         make_backend("numba").rasterise_depth(V, F, T, CAM, 4, c)
         assert np.array_equal(np.isfinite(a), np.isfinite(c)) and np.allclose(a[np.isfinite(a)], c[np.isfinite(c)],
                                                                                rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["drill", "lbracket", "house", "mug"])
+def test_front_faces_alone_give_the_same_depth_for_closed_meshes(templates_cache, name):
+    """MultiTracker rasterises only the faces turned to the camera of a closed mesh with outward
+    faces: the depth image must be the one of all faces (the back faces are hidden)."""
+    body, _ = templates_cache(name)
+    mesh = body.merged_mesh()
+    assert front_faces_suffice(mesh)
+    V, F = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+    rng = np.random.default_rng(3)
+    backends = ["numpy"] + (["numba"] if numba_available() else [])
+    for k in range(4):
+        T = _pose(rng.normal(0, 1.5, 3), [rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), rng.uniform(0.35, 0.7)])
+        for b in backends:
+            full, front = (np.full(grid_shape(CAM, 4), np.inf) for _ in range(2))
+            make_backend(b).rasterise_depth(V, F, T, CAM, 4, full)
+            make_backend(b).rasterise_depth(V, F, T, CAM, 4, front, front_only=True)
+            assert np.isfinite(full).sum() > 50
+            assert np.array_equal(full, front), (name, k, b)
+    # an open mesh (one face removed) or one with inward faces is rasterised whole
+    open_mesh = mesh.copy()
+    open_mesh.update_faces(np.arange(1, len(open_mesh.faces)))
+    inward = mesh.copy()
+    inward.invert()
+    assert not front_faces_suffice(open_mesh) and not front_faces_suffice(inward)
+    assert MultiTracker([body, body], [templates_cache(name)[1]] * 2, CAM, TrackerConfig())._closed == [True, True]
 
 
 def test_occlusion_map_tests_the_centre_and_the_cross():

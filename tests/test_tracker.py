@@ -287,6 +287,34 @@ def test_multi_body_occlusion(templates_cache, rng):
         assert et < 0.005 and er < 1.0
 
 
+@requires_render
+def test_multi_body_threads_give_the_same_poses(templates_cache, rng):
+    """Bodies tracked on two threads: every pose, confidence and line count equal to one thread's,
+    and bad thread counts are refused."""
+    b1, t1 = templates_cache("drill")
+    b2, t2 = templates_cache("lbracket")
+    T1 = _pose([0.4, 2.2, 0.3], [0.0, 0.0, 0.7])
+    T2 = _pose([1.0, 0.5, -0.3], [0.1, 0.04, 0.45])
+    img = render_over_photo([b1, b2], [T1, T2], seed=3)
+    runs = {}
+    for threads in (1, 2):
+        mt = MultiTracker([b1, b2], [t1, t2], CAM, threads=threads)
+        mt.reset(img, [T1, T2])
+        P = [_perturb(T1, np.random.default_rng(5), 4.0, 0.015), _perturb(T2, np.random.default_rng(6), 4.0, 0.015)]
+        out = []
+        for _ in range(3):
+            res = mt.track(img, P)
+            P = [r.T_camera_body for r in res]
+            out.append([(r.T_camera_body, r.confidence, r.n_valid_lines) for r in res])
+        runs[threads] = out
+    for a, b in zip(runs[1], runs[2]):
+        for (Ta, ca, na), (Tb, cb, nb) in zip(a, b):
+            assert np.array_equal(Ta, Tb) and ca == cb and na == nb
+    for bad in (0, 65, 1.5, True):
+        with pytest.raises(InputError, match="threads"):
+            MultiTracker([b1, b2], [t1, t2], CAM, threads=bad)
+
+
 def keep_all(mt, t2, T2, T1):
     """The nearer body is never covered: wholly in front of the other, it gets no occlusion map at all."""
     return mt.occlusion_maps([T1, T2])[1] is None

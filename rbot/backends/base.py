@@ -61,11 +61,12 @@ class Backend:
         out = [self.score(method, histograms, frame, T, None, scale)[1:] for T in Ts]
         return np.array([c for _, c in out], dtype=np.float64), np.array([n for n, _ in out], dtype=np.int64)
 
-    def rasterise_depth(self, vertices, faces, T, intrinsics, step: int, out) -> None:
-        """Depth image of a mesh at pose T into out (h, w), cells of step px (rbot.occlusion)."""
+    def rasterise_depth(self, vertices, faces, T, intrinsics, step: int, out, front_only: bool = False) -> None:
+        """Depth image of a mesh at pose T into out (h, w), cells of step px (rbot.occlusion);
+        front_only: only the faces turned to the camera (for closed meshes with outward faces)."""
         from ..occlusion import rasterise_depth_numpy
 
-        rasterise_depth_numpy(vertices, faces, T, intrinsics, step, out)
+        rasterise_depth_numpy(vertices, faces, T, intrinsics, step, out, front_only)
 
     def correspondence_iteration(self, method, histograms, frame, T, i, occlusion=None, timers=None):
         """Lines at the scale of iteration i, then its Newton steps; (T, n_steps)."""

@@ -118,10 +118,10 @@ class CompiledBackend(Backend):
             h.initialized = True
         return bool(ok)
 
-    def rasterise_depth(self, vertices, faces, T, intrinsics, step: int, out) -> None:
+    def rasterise_depth(self, vertices, faces, T, intrinsics, step: int, out, front_only: bool = False) -> None:
         cam = intrinsics
         _kernels.rasterise_depth(vertices, faces, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),
-                                 cam.fx, cam.fy, cam.cx, cam.cy, int(step), out)
+                                 cam.fx, cam.fy, cam.cx, cam.cy, int(step), out, bool(front_only))
 
     def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
         """One fused compiled call for a contiguous range of iterations when there is no timing and

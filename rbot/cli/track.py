@@ -1,6 +1,7 @@
 """`rbot track`: poses (and an overlay) for a video, an image folder or a live camera."""
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -213,7 +214,9 @@ def run(args) -> int:
 
     # 2. the work: outputs go to temporary files, renamed into place only when the run is complete
     templates = [cached_templates(b, tcfg, progress=not args.quiet) for b in bodies]
-    tracker = Tracker(templates[0], cam, cfg) if len(bodies) == 1 else MultiTracker(bodies, templates, cam, cfg)
+    # several bodies: one thread per body's tracker, up to the cores (the poses do not depend on it)
+    tracker = (Tracker(templates[0], cam, cfg) if len(bodies) == 1
+               else MultiTracker(bodies, templates, cam, cfg, threads=max(1, min(len(bodies), os.cpu_count() or 1))))
     undistort = tracker.prepare_frame if len(bodies) == 1 else tracker.trackers[0].prepare_frame
     draw_cam = cam.pinhole()
     video = None
