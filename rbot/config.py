@@ -44,6 +44,11 @@ class TrackerConfig:
         whose colours the colour model calls foreground, and pose hypotheses there (rbot.recovery.GlobalSearch).
     global_min_confidence: the confidence a global-search candidate needs to be tried on the next
         frame (found when that frame is not lost).
+    fast_motion_px: with motion_prediction, a frame whose predicted motion moves the body's image by
+        at least this many pixels (the projected origin's shift plus the rotation angle x the body's
+        radius, in px at its depth) is tracked with fast_motion_scales and fast_motion_iterations:
+        a wider basin only where the motion is large; 0 turns it off.
+    fast_motion_scales / fast_motion_iterations: the scales and correspondence iterations of such a frame.
     correction_frames: how many recent frames the tracker keeps (a copy each, ~1 MB at 640 x 512)
         for late corrections: a correction for a frame still kept re-tracks the frames since it from
         the corrected pose, instead of only re-applying the motion tracked then (rbot.corrections).
@@ -80,6 +85,9 @@ class TrackerConfig:
     global_search: bool = False
     global_min_confidence: float = 0.85
     correction_frames: int = 0
+    fast_motion_px: float = 0.0
+    fast_motion_scales: tuple = (7, 5, 2, 2, 1)
+    fast_motion_iterations: int = 10
 
     def __post_init__(self):
         def need(cond, msg):
@@ -137,6 +145,12 @@ class TrackerConfig:
              "recovery_max_hypotheses must be an integer >= 1")
         need(0.0 <= self.global_min_confidence <= 1.0, "global_min_confidence must be in [0, 1]")
         need(0 <= self.correction_frames <= 1000, "correction_frames must be in 0..1000")
+        need(self.fast_motion_px >= 0, f"fast_motion_px must be >= 0 px (0: off), got {self.fast_motion_px}")
+        need(all(int(x) == x for x in self.fast_motion_scales) and len(self.fast_motion_scales) >= 1
+             and all(1 <= s <= 64 for s in self.fast_motion_scales),
+             f"fast_motion_scales must be integers in 1..64, got {self.fast_motion_scales!r}")
+        object.__setattr__(self, "fast_motion_scales", tuple(int(s) for s in self.fast_motion_scales))
+        need(1 <= self.fast_motion_iterations <= 100, "fast_motion_iterations must be in 1..100")
 
     @property
     def n_segments(self) -> int:

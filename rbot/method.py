@@ -14,6 +14,7 @@ import numpy as np
 from .camera import Intrinsics
 from .config import TrackerConfig
 from .correspondence import min_variance, step_function
+from .motion import image_motion_px
 
 
 class Method:
@@ -30,7 +31,7 @@ class Method:
         self.var_min = min_variance(config.function_amplitude, config.function_slope)
         self.scales = np.asarray(config.scales, dtype=np.int64)
         self.sds = np.asarray(config.standard_deviations, dtype=np.float64)
-        self._fewer = {}  # n -> this method on n lines (with_lines)
+        self._fewer = {}  # n -> this method on n lines (with_lines); "fast" -> fast_motion()
 
     def with_lines(self, n: int) -> "Method":
         """This method on its first min(n, n_lines) lines, min_valid_lines clipped to them: the
@@ -41,6 +42,25 @@ class Method:
             self._fewer[n] = Method(self.templates, self.intrinsics,
                                     replace(cfg, n_lines=n, min_valid_lines=min(cfg.min_valid_lines, n)))
         return self._fewer[n]
+
+    def fast_motion(self) -> "Method":
+        """This method with the wide basin of a fast-moving frame (TrackerConfig.fast_motion_scales
+        and fast_motion_iterations). Made once."""
+        if "fast" not in self._fewer:
+            cfg = self.config
+            self._fewer["fast"] = Method(self.templates, self.intrinsics, replace(
+                cfg, scales=cfg.fast_motion_scales, n_corr_iterations=cfg.fast_motion_iterations))
+        return self._fewer["fast"]
+
+    def for_frame(self, T_given, T_start) -> "Method":
+        """The method of a frame that starts at T_start, predicted from T_given (4x4 poses): the
+        wide basin (fast_motion) when the predicted motion moves the body's image by at least
+        config.fast_motion_px (rbot.motion.image_motion_px), else this one."""
+        px = self.config.fast_motion_px
+        if px > 0 and T_start is not T_given and image_motion_px(
+                T_given, T_start, 0.5 * self.templates.diameter, self.intrinsics) >= px:
+            return self.fast_motion()
+        return self
 
     def line_weights(self, lines, i: int) -> np.ndarray:
         """(M,) weight of each line in correspondence iteration i: 1 (SRT3D), or ICG's

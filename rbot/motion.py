@@ -6,6 +6,19 @@ import numpy as np
 from .geometry import exp_se3, invert, log_se3
 
 
+def image_motion_px(T_from: np.ndarray, T_to: np.ndarray, radius: float, intrinsics) -> float:
+    """How far (px) a body of `radius` (m) moves in the image from pose T_from to T_to: the shift
+    of its projected origin plus the rotation angle x radius at the depth of T_to (inf when either
+    origin is behind the camera)."""
+    cam = intrinsics
+    (xa, ya, za), (xb, yb, zb) = T_from[:3, 3].tolist(), T_to[:3, 3].tolist()
+    if min(za, zb) <= 1e-3:
+        return float("inf")
+    shift = np.hypot(cam.fx * (xb / zb - xa / za), cam.fy * (yb / zb - ya / za))
+    cos = (np.trace(T_to[:3, :3] @ T_from[:3, :3].T) - 1.0) / 2.0
+    return float(shift + np.arccos(min(max(cos, -1.0), 1.0)) * radius * max(cam.fx, cam.fy) / zb)
+
+
 class ConstantVelocity:
     """Predicts T_{k+1} = T_k exp(gain * q * log(T_{k-1}^-1 T_k)) from the last two estimates.
 

@@ -186,7 +186,8 @@ class MultiTracker:
         def one_body(k):  # touches body k's tracker only: bodies can run on threads of their own
             tr = self.trackers[k]
             tr.occlusion = maps[k]
-            T, n = tr.iterate(frame, start[k], range(tr.config.n_corr_iterations))
+            method = tr.method.for_frame(T0[k], start[k])
+            T, n = tr.iterate(frame, start[k], range(method.config.n_corr_iterations), method=method)
             results[k], T_final = tr.evaluate(frame, T0[k], T, n)
             if T_final is not None:
                 tr.update_colour_model(frame, T_final)

@@ -140,7 +140,8 @@ class Tracker:
         T = self.motion.predict(T_given) if predict else T_given               # predict
         if not self._colour_model_ready(frame, T):                             # initialise the colour model
             return self._remember(TrackResult(T_given, 0, 0.0, True, 0), refine, frame)
-        T, n = self.iterate(frame, T, range(cfg.n_corr_iterations))            # correspondence iterations
+        method = self.method.for_frame(T_given, T)                             # a wider basin for fast motion
+        T, n = self.iterate(frame, T, range(method.config.n_corr_iterations), method=method)  # iterations
         result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
         if result.lost and cfg.recovery and self._last_good is not None:       # recover if lost
             t0 = self.timers.tic()
@@ -175,10 +176,10 @@ class Tracker:
         self.backend.update_colour_model(self.method, self.histograms, frame, T)
         self._separability_ref = self.histograms.separability() if self.histograms.initialized else None
 
-    def iterate(self, frame, T, iterations, fused: bool = True):
+    def iterate(self, frame, T, iterations, fused: bool = True, method=None):
         """Correspondence iterations `iterations` (indices) from pose T: (T, Newton steps taken)."""
-        return self.backend.iterations(self.method, self.histograms, frame, T, iterations, self.occlusion,
-                                       self.timers, fused)
+        return self.backend.iterations(self.method if method is None else method, self.histograms, frame, T,
+                                       iterations, self.occlusion, self.timers, fused)
 
     def evaluate(self, frame, T_given, T, n_iter):
         """(TrackResult, final pose or None): confidence and line count at the final pose T (after

@@ -39,6 +39,12 @@ CONFIGS = {
                                                                      n_corr_iterations=10),
     "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(TRACK_DEFAULTS,
                                                                                      lost_threshold=0.6),
+    "defaults, wide basin above 30 px": dict(TRACK_DEFAULTS, fast_motion_px=30.0),
+    "defaults, wide basin above 40 px": dict(TRACK_DEFAULTS, fast_motion_px=40.0),
+    "defaults, wide basin above 50 px": dict(TRACK_DEFAULTS, fast_motion_px=50.0),
+    "defaults, wide basin above 20 px": dict(TRACK_DEFAULTS, fast_motion_px=20.0),
+    "defaults, wider basin (scales 9 7 5 2 1, 12 iterations) above 30 px": dict(
+        TRACK_DEFAULTS, fast_motion_px=30.0, fast_motion_scales=(9, 7, 5, 2, 1), fast_motion_iterations=12),
 }
 
 

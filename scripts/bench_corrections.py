@@ -5,7 +5,7 @@ answers DELAY frames late, every EVERY frames). Reports per object the share of 
 refused, and the cost of a correction call.
 
 Usage: .venv/bin/python scripts/bench_corrections.py ROOT [--delay 10] [--every 30] [--force]
-       [--correction-frames N] [--variants a_regular b_dynamiclight c_noisy d_occlusion] [--symmetry mug=z ...] [--frames N]
+       [--correction-frames N] [--set FIELD=VALUE ...] [--variants a_regular b_dynamiclight c_noisy d_occlusion] [--symmetry mug=z ...] [--frames N]
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ import numpy as np
 from rbot.bench.dataset import RbotDataset
 from rbot.bench.metrics import pose_errors, symmetric_rotation_error_deg
 from rbot.cli import make_tracker_factory
-from rbot.cli.evaluate import parse_symmetry
+from rbot.cli.evaluate import parse_settings, parse_symmetry
 from rbot.config import TRACK_DEFAULTS
 
 
@@ -60,16 +60,19 @@ def main():
     ap.add_argument("--correction-frames", type=int, default=0,
                     help="TrackerConfig.correction_frames: frames kept to re-track from a correction")
     ap.add_argument("--frames", type=int, default=None)
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a TrackerConfig field on top of the rbot track defaults (repeatable)")
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
     ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS")
     args = ap.parse_args()
     ds = RbotDataset(args.root)
     symmetry = parse_symmetry(args.symmetry)
-    factory = make_tracker_factory("srt3d", **TRACK_DEFAULTS, correction_frames=args.correction_frames)
+    factory = make_tracker_factory("srt3d", **dict(TRACK_DEFAULTS, correction_frames=args.correction_frames,
+                                                   **parse_settings(args.set)))
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, date "
           f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/bench_corrections.py {args.root} "
           f"--delay {args.delay} --every {args.every} --correction-frames {args.correction_frames}"
-          f"{' --force' if args.force else ''}"
+          f"{' --force' if args.force else ''}{''.join(' --set ' + s for s in args.set)}"
           f"{''.join(' --symmetry ' + s for s in args.symmetry)}`; variants {args.variants}")
     print("| object | no corrections | with corrections | applied / refused | cost per correction median / max (ms) | "
           "re-tracking ones: count, median / max (ms) |\n|---|---|---|---|---|---|")

@@ -228,3 +228,38 @@ def test_reference_separability_keeps_a_contaminated_colour_model_lost(scene):
     assert max(conf[True]) < 0.6 * lost, conf
     tr.reset()  # reset forgets the reference with the model
     assert tr._separability_ref is None
+
+
+def test_image_motion_in_pixels():
+    """A shift of the origin by 1 cm sideways at 0.5 m is fx * 0.02 px; a turn of 0.1 rad of a body
+    of radius 0.1 m adds 0.1 * 0.1 * fx / 0.5 px; behind the camera it is infinite."""
+    from rbot.motion import image_motion_px
+
+    T = _pose([0.0, 0.0, 0.0], [0.0, 0.0, 0.5])
+    moved = T.copy()
+    moved[:3, 3] += [0.01, 0.0, 0.0]
+    assert abs(image_motion_px(T, moved, 0.1, CAM) - CAM.fx * 0.02) < 1e-9
+    turned = _pose([0.0, 0.1, 0.0], [0.0, 0.0, 0.5])
+    assert abs(image_motion_px(T, turned, 0.1, CAM) - 0.1 * 0.1 * max(CAM.fx, CAM.fy) / 0.5) < 1e-9
+    behind = T.copy()
+    behind[2, 3] = -0.5
+    assert image_motion_px(T, behind, 0.1, CAM) == float("inf")
+
+
+def test_fast_motion_frames_take_the_wide_basin(scene):
+    """With fast_motion_px set, a frame whose prediction moves the body by more than that is tracked
+    with the wide scales and more iterations; a slow one, the given pose and a refinement are not."""
+    body, t, T, frame = scene
+    cfg = TrackerConfig(motion_prediction=True, fast_motion_px=30.0)
+    tr = Tracker(t, CAM, cfg)
+    slow, fast = T.copy(), T.copy()
+    slow[:3, 3] += [0.002, 0.0, 0.0]   # ~2 px at 0.6 m
+    fast[:3, 3] += [0.04, 0.0, 0.0]    # ~43 px
+    assert tr.method.for_frame(T, slow) is tr.method
+    wide = tr.method.for_frame(T, fast)
+    assert wide.config.scales == cfg.fast_motion_scales and wide.config.n_corr_iterations == 10
+    assert tr.method.for_frame(T, T) is tr.method and tr.method.for_frame(T, fast) is wide  # made once
+    assert Tracker(t, CAM, TrackerConfig(motion_prediction=True)).method.for_frame(T, fast).config.scales == (5, 2, 2, 1)
+    for bad in (dict(fast_motion_px=-1.0), dict(fast_motion_scales=(0, 2)), dict(fast_motion_iterations=0)):
+        with pytest.raises(Exception, match="fast_motion"):
+            TrackerConfig(**bad)
