@@ -86,8 +86,8 @@ class TrackerConfig:
     global_min_confidence: float = 0.85
     correction_frames: int = 0
     fast_motion_px: float = 0.0
-    fast_motion_scales: tuple = (7, 5, 2, 2, 1)
-    fast_motion_iterations: int = 10
+    fast_motion_scales: tuple = (9, 7, 5, 2, 1)
+    fast_motion_iterations: int = 12
 
     def __post_init__(self):
         def need(cond, msg):
@@ -190,6 +190,7 @@ PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}
 #: What `rbot track` adds to a preset by default: the best combination measured on rbot's sequences
 #: (docs/results.md, ablation): constant-velocity prediction, recovery of lost frames, the
 #: confidence normalised by the separability the colour model had when it was initialised, 16
-#: histogram bins per channel.
+#: histogram bins per channel, and the wide basin (fast_motion_scales, fast_motion_iterations) for
+#: frames whose predicted motion is 30 px or more.
 TRACK_DEFAULTS = dict(motion_prediction=True, recovery=True, normalised_confidence=True, n_bins=16,
-                      reference_separability=True)
+                      reference_separability=True, fast_motion_px=30.0)

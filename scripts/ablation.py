@@ -20,8 +20,10 @@ from rbot.config import TRACK_DEFAULTS
 from rbot.cli.evaluate import make_scorer_factory, parse_symmetry
 
 PR = dict(motion_prediction=True, recovery=True)
-# "defaults" below: rbot track's defaults (rbot.config.TRACK_DEFAULTS: PR, normalised confidence with the
-# reference separability, 16 bins)
+# "defaults" below: rbot track's defaults (rbot.config.TRACK_DEFAULTS); PREVIOUS: the defaults before the
+# wide basin for fast frames (PR, normalised confidence with the reference separability, 16 bins), on
+# which the rows measured then are built
+PREVIOUS = dict(PR, normalised_confidence=True, n_bins=16, reference_separability=True)
 CONFIGS = {
     "plain": {},
     "plain, 16 bins": dict(n_bins=16),
@@ -32,19 +34,23 @@ CONFIGS = {
     "+ normalised confidence, global search": dict(PR, normalised_confidence=True, global_search=True),
     "+ normalised confidence, 16 bins, global search": dict(PR, normalised_confidence=True, n_bins=16,
                                                             global_search=True),
-    "+ normalised confidence, 16 bins, reference separability": dict(TRACK_DEFAULTS),
-    "defaults, 10 correspondence iterations": dict(TRACK_DEFAULTS, n_corr_iterations=10),
-    "defaults, scales 7 5 2 2 1": dict(TRACK_DEFAULTS, scales=(7, 5, 2, 2, 1)),
-    "defaults, scales 7 5 2 2 1, 10 correspondence iterations": dict(TRACK_DEFAULTS, scales=(7, 5, 2, 2, 1),
+    "+ normalised confidence, 16 bins, reference separability": PREVIOUS,
+    "defaults, 10 correspondence iterations": dict(PREVIOUS, n_corr_iterations=10),
+    "defaults, scales 7 5 2 2 1": dict(PREVIOUS, scales=(7, 5, 2, 2, 1)),
+    "defaults, scales 7 5 2 2 1, 10 correspondence iterations": dict(PREVIOUS, scales=(7, 5, 2, 2, 1),
                                                                      n_corr_iterations=10),
-    "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(TRACK_DEFAULTS,
-                                                                                     lost_threshold=0.6),
-    "defaults, wide basin above 30 px": dict(TRACK_DEFAULTS, fast_motion_px=30.0),
-    "defaults, wide basin above 40 px": dict(TRACK_DEFAULTS, fast_motion_px=40.0),
-    "defaults, wide basin above 50 px": dict(TRACK_DEFAULTS, fast_motion_px=50.0),
-    "defaults, wide basin above 20 px": dict(TRACK_DEFAULTS, fast_motion_px=20.0),
+    "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(PREVIOUS, lost_threshold=0.6),
+    "defaults, wide basin above 30 px": dict(PREVIOUS, fast_motion_px=30.0, fast_motion_scales=(7, 5, 2, 2, 1),
+                                             fast_motion_iterations=10),
+    "defaults, wide basin above 40 px": dict(PREVIOUS, fast_motion_px=40.0, fast_motion_scales=(7, 5, 2, 2, 1),
+                                             fast_motion_iterations=10),
+    "defaults, wide basin above 50 px": dict(PREVIOUS, fast_motion_px=50.0, fast_motion_scales=(7, 5, 2, 2, 1),
+                                             fast_motion_iterations=10),
+    "defaults, wide basin above 20 px": dict(PREVIOUS, fast_motion_px=20.0, fast_motion_scales=(7, 5, 2, 2, 1),
+                                             fast_motion_iterations=10),
     "defaults, wider basin (scales 9 7 5 2 1, 12 iterations) above 30 px": dict(
-        TRACK_DEFAULTS, fast_motion_px=30.0, fast_motion_scales=(9, 7, 5, 2, 1), fast_motion_iterations=12),
+        PREVIOUS, fast_motion_px=30.0, fast_motion_scales=(9, 7, 5, 2, 1), fast_motion_iterations=12),
+    "rbot track defaults": dict(TRACK_DEFAULTS),
 }
 
 

@@ -257,7 +257,7 @@ def test_fast_motion_frames_take_the_wide_basin(scene):
     fast[:3, 3] += [0.04, 0.0, 0.0]    # ~43 px
     assert tr.method.for_frame(T, slow) is tr.method
     wide = tr.method.for_frame(T, fast)
-    assert wide.config.scales == cfg.fast_motion_scales and wide.config.n_corr_iterations == 10
+    assert wide.config.scales == cfg.fast_motion_scales == (9, 7, 5, 2, 1) and wide.config.n_corr_iterations == 12
     assert tr.method.for_frame(T, T) is tr.method and tr.method.for_frame(T, fast) is wide  # made once
     assert Tracker(t, CAM, TrackerConfig(motion_prediction=True)).method.for_frame(T, fast).config.scales == (5, 2, 2, 1)
     for bad in (dict(fast_motion_px=-1.0), dict(fast_motion_scales=(0, 2)), dict(fast_motion_iterations=0)):
