@@ -131,10 +131,10 @@ def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> Co
     d_deg = float(np.degrees(rotation_angle(T_k[:3, :3].T @ T_c[:3, :3])))
     disagrees = not force and conf_k >= CONFIDENT and (d_m > MAX_DISAGREEMENT_M or d_deg > MAX_DISAGREEMENT_DEG)
     D = T_c @ invert(T_k)
-    # a track that agreed with the correction at k and stayed confident since moved as the body did:
+    # a track that agreed with the correction at k and was not lost since moved as the body did:
     # its motion is kept as it is; any other is re-tracked from the correction when the frames are kept
     since = [c for i, _, c in h.frames if i > frame_index]
-    trusted = (conf_k >= CONFIDENT and min(since, default=1.0) >= CONFIDENT
+    trusted = (min(since, default=1.0) >= tracker.config.lost_threshold
                and d_m <= TRUSTED_M and d_deg <= TRUSTED_DEG)
     rt = None if trusted else _retrack(tracker, T_c, int(frame_index), T_now, D @ T_now, with_live=disagrees)
     if disagrees:
