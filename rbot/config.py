@@ -44,6 +44,9 @@ class TrackerConfig:
         whose colours the colour model calls foreground, and pose hypotheses there (rbot.recovery.GlobalSearch).
     global_min_confidence: the confidence a global-search candidate needs to be tried on the next
         frame (found when that frame is not lost).
+    doubt_threshold: with recovery, a frame that is not lost but less confident than this gets a
+        second opinion: the recovery hypotheses around its own pose, one taken if it scores 0.05
+        higher (rbot.recovery.LocalSearch.second_opinion); 0 turns it off.
     fast_motion_px: with motion_prediction, a frame whose predicted motion moves the body's image by
         at least this many pixels (the projected origin's shift plus the rotation angle x the body's
         radius, in px at its depth) is tracked with fast_motion_scales and fast_motion_iterations:
@@ -85,6 +88,7 @@ class TrackerConfig:
     global_search: bool = False
     global_min_confidence: float = 0.85
     correction_frames: int = 0
+    doubt_threshold: float = 0.0
     fast_motion_px: float = 0.0
     fast_motion_scales: tuple = (9, 7, 5, 2, 1)
     fast_motion_iterations: int = 12
@@ -145,6 +149,7 @@ class TrackerConfig:
              "recovery_max_hypotheses must be an integer >= 1")
         need(0.0 <= self.global_min_confidence <= 1.0, "global_min_confidence must be in [0, 1]")
         need(0 <= self.correction_frames <= 1000, "correction_frames must be in 0..1000")
+        need(0.0 <= self.doubt_threshold <= 1.0, f"doubt_threshold must be in [0, 1] (0: off), got {self.doubt_threshold}")
         need(self.fast_motion_px >= 0, f"fast_motion_px must be >= 0 px (0: off), got {self.fast_motion_px}")
         need(all(int(x) == x for x in self.fast_motion_scales) and len(self.fast_motion_scales) >= 1
              and all(1 <= s <= 64 for s in self.fast_motion_scales),

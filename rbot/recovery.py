@@ -1,7 +1,9 @@
 """Finding a lost body again.
 
 A recovery strategy is any object with `search(tracker, frame, T_given, result, T_final)
--> (result, T_final)`; the tracker calls it when a frame is lost and a last good pose exists.
+-> (result, T_final)`; the tracker calls it when a frame is lost and a last good pose exists, and,
+with TrackerConfig.doubt_threshold, on a frame that is not lost but less confident than that
+(result.lost is then False: a second opinion).
 LocalSearch tries hypotheses around the last good pose; GlobalSearch looks anywhere in the image
 (regions the colour model calls foreground, orientations of a coarse view sphere); Recovery runs
 the local search on the first lost frame and the global one on the frames after it.
@@ -11,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from .geometry import exp_so3
+
+DOUBT_MARGIN = 0.05  # how much more confident a second opinion must be than the doubtful pose
 
 
 def local_hypotheses(T_good, config, intrinsics) -> list:
@@ -53,11 +57,23 @@ class LocalSearch:
         r.recovered = True
         return r, p
 
+    def second_opinion(self, tracker, frame, T_given, result, T_final):
+        """A doubtful frame (not lost, confidence below config.doubt_threshold): the same
+        hypotheses around the frame's own pose; one replaces it only if it scores DOUBT_MARGIN higher."""
+        need = result.confidence + DOUBT_MARGIN
+        found = refine_best(tracker, frame, T_given, result,
+                            local_hypotheses(T_final, tracker.config, tracker.intrinsics), floor=need, need=need)
+        if found is None:
+            return result, T_final
+        r, p = found
+        r.recovered = True
+        return r, p
 
-def refine_best(tracker, frame, T_given, result, hypotheses, floor: float):
+
+def refine_best(tracker, frame, T_given, result, hypotheses, floor: float, need=None):
     """Refine each hypothesis with the coarse correspondence iterations, keep the most confident
     above `floor`, finish it with the fine iterations: (result, pose) if that is no longer lost
-    and more confident than `result`, else None."""
+    and more confident than `need` (default: `result`'s confidence), else None."""
     cfg = tracker.config
     coarse = range(min(3, cfg.n_corr_iterations))
     best_T, best_conf = None, floor
@@ -70,7 +86,7 @@ def refine_best(tracker, frame, T_given, result, hypotheses, floor: float):
         return None
     T, n = tracker.iterate(frame, best_T, range(len(coarse), cfg.n_corr_iterations))
     r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
-    if p is None or r.lost or r.confidence <= result.confidence:
+    if p is None or r.lost or r.confidence <= (result.confidence if need is None else need):
         return None
     return r, p
 
@@ -174,6 +190,8 @@ class Recovery:
         self._lost_run = self._lost_run + 1 if lost else 0
 
     def search(self, tracker, frame, T_given, result, T_final):
+        if not result.lost:  # a doubtful frame
+            return self.local.second_opinion(tracker, frame, T_given, result, T_final)
         first = self._lost_run == 0
         if first or not tracker.config.global_search:
             r, p = self.local.search(tracker, frame, T_given, result, T_final)

@@ -143,7 +143,7 @@ class Tracker:
         method = self.method.for_frame(T_given, T)                             # a wider basin for fast motion
         T, n = self.iterate(frame, T, range(method.config.n_corr_iterations), method=method)  # iterations
         result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
-        if result.lost and cfg.recovery and self._last_good is not None:       # recover if lost
+        if cfg.recovery and self._last_good is not None and (result.lost or result.confidence < cfg.doubt_threshold):
             t0 = self.timers.tic()
             result, T_final = self.recovery.search(self, frame, T_given, result, T_final)
             self.timers.toc("recovery", t0)

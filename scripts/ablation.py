@@ -51,6 +51,8 @@ CONFIGS = {
     "defaults, wider basin (scales 9 7 5 2 1, 12 iterations) above 30 px": dict(
         PREVIOUS, fast_motion_px=30.0, fast_motion_scales=(9, 7, 5, 2, 1), fast_motion_iterations=12),
     "rbot track defaults": dict(TRACK_DEFAULTS),
+    "defaults, second opinion below 0.7": dict(TRACK_DEFAULTS, doubt_threshold=0.7),
+    "defaults, second opinion below 0.8": dict(TRACK_DEFAULTS, doubt_threshold=0.8),
 }
 
 

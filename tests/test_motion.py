@@ -263,3 +263,30 @@ def test_fast_motion_frames_take_the_wide_basin(scene):
     for bad in (dict(fast_motion_px=-1.0), dict(fast_motion_scales=(0, 2)), dict(fast_motion_iterations=0)):
         with pytest.raises(Exception, match="fast_motion"):
             TrackerConfig(**bad)
+
+
+def test_second_opinion_replaces_a_doubtful_pose_only_by_a_clearly_better_one(scene):
+    """doubt_threshold: a frame that is not lost but doubtful gets the recovery hypotheses around
+    its own pose. From a pose 40 deg off about the line of sight (scored, not lost) one of them leads
+    back to the truth; at the true pose nothing scores 0.05 higher, so it is kept as it is."""
+    from rbot.geometry import exp_so3
+    from rbot.tracker import TrackResult
+
+    body, t, T, frame = scene
+    tr = Tracker(t, CAM, TrackerConfig(recovery=True, doubt_threshold=0.99))
+    tr.reset(frame, T)
+    z = T[:3, 3] / np.linalg.norm(T[:3, 3])
+    off = T.copy()
+    off[:3, :3] = exp_so3(z * np.radians(40.0)) @ T[:3, :3]
+    for start, should_move in ((off, True), (T, False)):
+        scored, _ = tr.evaluate(frame, start, start, 0)
+        doubtful = TrackResult(start, scored.n_valid_lines, scored.confidence, False, 0)
+        r, p = tr.recovery.search(tr, frame, start, doubtful, start)
+        if should_move:
+            et, er = pose_errors(p, T)
+            assert r.recovered and not r.lost and r.confidence >= scored.confidence + 0.05
+            assert et < 0.005 and er < 1.0, (et, er)
+        else:
+            assert r is doubtful and p is start
+    with pytest.raises(Exception, match="doubt_threshold"):
+        TrackerConfig(doubt_threshold=1.5)
