@@ -52,6 +52,10 @@ class TrackerConfig:
         radius, in px at its depth) is tracked with fast_motion_scales and fast_motion_iterations:
         a wider basin only where the motion is large; 0 turns it off.
     fast_motion_scales / fast_motion_iterations: the scales and correspondence iterations of such a frame.
+    prior_rotation (per rad^2) / prior_translation (per m^2): a quadratic pull of every Newton step
+        towards the frame's starting pose (the prediction, with motion_prediction), so that the
+        directions the image cannot tell apart (a cylinder seen side-on tilts either way with the
+        same silhouette) follow the motion instead of drifting; 0 turns it off.
     correction_frames: how many recent frames the tracker keeps (a copy each, ~1 MB at 640 x 512)
         for late corrections: a correction for a frame still kept re-tracks the frames since it from
         the corrected pose, instead of only re-applying the motion tracked then (rbot.corrections).
@@ -90,6 +94,8 @@ class TrackerConfig:
     correction_frames: int = 0
     doubt_threshold: float = 0.0
     fast_motion_px: float = 0.0
+    prior_rotation: float = 0.0
+    prior_translation: float = 0.0
     fast_motion_scales: tuple = (9, 7, 5, 2, 1)
     fast_motion_iterations: int = 12
 
@@ -150,6 +156,8 @@ class TrackerConfig:
         need(0.0 <= self.global_min_confidence <= 1.0, "global_min_confidence must be in [0, 1]")
         need(0 <= self.correction_frames <= 1000, "correction_frames must be in 0..1000")
         need(0.0 <= self.doubt_threshold <= 1.0, f"doubt_threshold must be in [0, 1] (0: off), got {self.doubt_threshold}")
+        need(self.prior_rotation >= 0 and self.prior_translation >= 0,
+             "prior_rotation and prior_translation must be >= 0 (0: no pose prior)")
         need(self.fast_motion_px >= 0, f"fast_motion_px must be >= 0 px (0: off), got {self.fast_motion_px}")
         need(all(int(x) == x for x in self.fast_motion_scales) and len(self.fast_motion_scales) >= 1
              and all(1 <= s <= 64 for s in self.fast_motion_scales),

@@ -158,6 +158,31 @@ def test_numba_and_numpy_paths_agree(scene, rng, preset):
 
 
 @requires_render
+@pytest.mark.skipif(len(BACKENDS) < 2, reason="numba is not installed")
+def test_pose_prior_is_the_same_in_every_path_and_holds_the_start(scene, rng):
+    """prior_rotation / prior_translation: the fused compiled loop, the compiled per-iteration path
+    and the numpy reference give the same pose to 1e-9; a very strong prior keeps the start pose,
+    a moderate one still converges from a perturbed start."""
+    _, t, T, img = scene
+    P0 = _perturb(T, rng)
+    cfg = TrackerConfig(prior_rotation=2000.0, prior_translation=200000.0)
+    poses = []
+    for backend, fused in (("numpy", True), ("numba", True), ("numba", False)):
+        tr = Tracker(t, CAM, cfg, backend=backend)
+        tr.reset(img, T)
+        poses.append(tr.iterate(img, P0, range(cfg.n_corr_iterations), fused=fused)[0])
+    assert np.abs(poses[0] - poses[1]).max() < 1e-9 and np.abs(poses[1] - poses[2]).max() < 1e-9
+    et, er = pose_errors(poses[1], T)
+    assert et < 0.005 and er < 1.5, (et, er)
+    stiff = Tracker(t, CAM, TrackerConfig(prior_rotation=1e9, prior_translation=1e11))
+    stiff.reset(img, T)
+    held = stiff.iterate(img, P0, range(7))[0]
+    assert np.abs(held - P0).max() < 1e-4
+    with pytest.raises(InputError, match="prior"):
+        TrackerConfig(prior_rotation=-1.0)
+
+
+@requires_render
 def test_converges_on_plain_mesh(templates_cache, rng):
     body, t = templates_cache("lbracket")
     T = _pose([1.0, 0.5, -0.3], [-0.02, 0.03, 0.55])

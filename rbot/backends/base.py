@@ -4,7 +4,7 @@ A backend provides
     lines(method, histograms, frame, T, scale, view=None, occlusion=None) -> Lines | None
         valid correspondence lines at pose T (closest view, or `view`), their contour-location
         distributions; occlusion(center (M, 2), Xc (M, 3)) -> keep mask, or None
-    newton_steps(method, lines, T, i) -> (T, n_steps)
+    newton_steps(method, lines, T, i, T_prior=None) -> (T, n_steps)
         the n_update_iterations Tikhonov-damped Newton steps of correspondence iteration i
     confidence(lines) -> float in [0, 1]
         mean inside/outside contrast of the segment probabilities (lines built at the scored pose)
@@ -37,7 +37,7 @@ class Backend:
     def lines(self, method, histograms, frame, T, scale, view=None, occlusion=None):
         raise NotImplementedError
 
-    def newton_steps(self, method, lines, T, i):
+    def newton_steps(self, method, lines, T, i, T_prior=None):
         raise NotImplementedError
 
     def confidence(self, lines) -> float:
@@ -68,8 +68,9 @@ class Backend:
 
         rasterise_depth_numpy(vertices, faces, T, intrinsics, step, out, front_only)
 
-    def correspondence_iteration(self, method, histograms, frame, T, i, occlusion=None, timers=None):
-        """Lines at the scale of iteration i, then its Newton steps; (T, n_steps)."""
+    def correspondence_iteration(self, method, histograms, frame, T, i, occlusion=None, timers=None, T_prior=None):
+        """Lines at the scale of iteration i, then its Newton steps; (T, n_steps). T_prior: the
+        pose the prior (config.prior_rotation / prior_translation) pulls towards."""
         t0 = timers.tic() if timers else 0.0
         lines = self.lines(method, histograms, frame, T, method.config.scale(i), None, occlusion)
         if timers:
@@ -77,7 +78,7 @@ class Backend:
         if lines is None or len(lines) < method.config.min_valid_lines:
             return T, 0
         t0 = timers.tic() if timers else 0.0
-        T, n = self.newton_steps(method, lines, T, i)
+        T, n = self.newton_steps(method, lines, T, i, T_prior)
         if timers:
             timers.toc("optimisation", t0)
         return T, n
@@ -85,9 +86,10 @@ class Backend:
     def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
         """The correspondence iterations `iterations` (indices) of one frame from pose T; (T, n_steps).
         fused=False asks for the per-iteration path even where a backend has a fused one (the two
-        agree to round-off)."""
+        agree to round-off). The pose prior, if any, pulls towards the T given here."""
         n_steps = 0
+        T_prior = T.copy()
         for i in iterations:
-            T, n = self.correspondence_iteration(method, histograms, frame, T, i, occlusion, timers)
+            T, n = self.correspondence_iteration(method, histograms, frame, T, i, occlusion, timers, T_prior)
             n_steps += n
         return T, n_steps

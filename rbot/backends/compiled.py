@@ -77,7 +77,7 @@ class CompiledBackend(Backend):
             contrast, count)
         return np.where(count > 0, np.clip(contrast, 0.0, 1.0), 0.0), count
 
-    def newton_steps(self, method, lines, T, i):
+    def newton_steps(self, method, lines, T, i, T_prior=None):
         cfg, cam = method.config, method.intrinsics
         weight = method.line_weights(lines, i)
         idx = np.arange(len(lines))
@@ -85,7 +85,8 @@ class CompiledBackend(Backend):
             T, lines.points_body, idx, lines.center, lines.normal, lines.k, lines.delta_r, lines.mean,
             lines.variance, lines.prob, len(lines), weight, cam.fx, cam.fy, cam.cx, cam.cy,
             cfg.n_update_iterations, cfg.n_global_iterations, cfg.learning_rate, cfg.tikhonov_rotation,
-            cfg.tikhonov_translation, cfg.min_valid_lines)
+            cfg.tikhonov_translation, cfg.min_valid_lines, T if T_prior is None else np.ascontiguousarray(T_prior),
+            cfg.prior_rotation if T_prior is not None else 0.0, cfg.prior_translation if T_prior is not None else 0.0)
 
     def confidence(self, lines) -> float:
         return float(min(max(_kernels.contour_contrast(lines.seg_f, lines.k, lines.delta_r, len(lines)), 0.0), 1.0))
@@ -137,5 +138,5 @@ class CompiledBackend(Backend):
             iterations.stop, cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min,
             cfg.min_continuous_distance, method.sds, cfg.n_update_iterations, cfg.n_global_iterations,
             cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines, iterations.start,
-            *_occlusion_args(occlusion))
+            *_occlusion_args(occlusion), cfg.prior_rotation, cfg.prior_translation)
         return T, int(n)

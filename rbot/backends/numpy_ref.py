@@ -5,7 +5,7 @@ import numpy as np
 
 from ..correspondence import Lines, distributions, line_pixels, moments, segment_probabilities
 from ..method import Projection
-from ..optimizer import apply_update, local_derivative, newton_step, residuals_and_jacobian
+from ..optimizer import apply_update, local_derivative, newton_step, pose_prior, residuals_and_jacobian
 from .base import Backend
 
 
@@ -54,8 +54,9 @@ class NumpyBackend(Backend):
         return Lines(points_body=proj.points[sel], center=c[sel], normal=proj.normal[sel], k=k, delta_r=delta_r,
                      mean=mean, variance=var, prob=np.exp(logp), seg_f=seg_f, scale=scale)
 
-    def newton_steps(self, method, lines, T, i):
+    def newton_steps(self, method, lines, T, i, T_prior=None):
         cfg, cam = method.config, method.intrinsics
+        prior = T_prior is not None and (cfg.prior_rotation > 0 or cfg.prior_translation > 0)
         weight = method.line_weights(lines, i)
         n = 0
         for j in range(cfg.n_update_iterations):
@@ -70,6 +71,10 @@ class NumpyBackend(Backend):
             w_h = np.where(keep, weight / lines.variance, 0.0)
             g = J.T @ (weight * dl)
             H = -(J.T * w_h) @ J
+            if prior:
+                g_p, lam = pose_prior(T, T_prior, cfg.prior_rotation, cfg.prior_translation)
+                g = g + g_p
+                H = H - np.diag(lam)
             theta = newton_step(g, H, cfg.tikhonov_rotation, cfg.tikhonov_translation)
             if theta is None:
                 continue
