@@ -201,8 +201,12 @@ class MultiTracker:
                 # bodies in turn over the calling thread and threads - 1 helpers
                 lanes = [active[i::self.threads] for i in range(self.threads)]
                 futures = [self._pool.submit(lambda ks: [one_body(k) for k in ks], lane) for lane in lanes[1:] if lane]
-                for k in lanes[0]:
-                    one_body(k)
+                try:
+                    for k in lanes[0]:
+                        one_body(k)
+                finally:
+                    for f in futures:
+                        f.exception()  # wait for every helper before the occlusion maps are taken away
                 for f in futures:
                     f.result()  # re-raises a body's exception here
             else:
