@@ -48,26 +48,24 @@ class LocalSearch:
     success from 56 % to 50 %)."""
 
     def search(self, tracker, frame, T_given, result, T_final):
-        found = refine_best(tracker, frame, T_given, result,
-                            local_hypotheses(tracker.last_good_pose, tracker.config, tracker.intrinsics),
-                            floor=result.confidence)
-        if found is None:
-            return result, T_final
-        r, p = found
-        r.recovered = True
-        return r, p
+        return _around(tracker, frame, T_given, result, T_final, tracker.last_good_pose, result.confidence)
 
     def second_opinion(self, tracker, frame, T_given, result, T_final):
         """A doubtful frame (not lost, confidence below config.doubt_threshold): the same
         hypotheses around the frame's own pose; one replaces it only if it scores DOUBT_MARGIN higher."""
-        need = result.confidence + DOUBT_MARGIN
-        found = refine_best(tracker, frame, T_given, result,
-                            local_hypotheses(T_final, tracker.config, tracker.intrinsics), floor=need, need=need)
-        if found is None:
-            return result, T_final
-        r, p = found
-        r.recovered = True
-        return r, p
+        return _around(tracker, frame, T_given, result, T_final, T_final, result.confidence + DOUBT_MARGIN)
+
+
+def _around(tracker, frame, T_given, result, T_final, T_centre, need: float):
+    """(result, pose): the best of local_hypotheses(T_centre) refined (refine_best) if it is more
+    confident than `need`, flagged recovered; else the frame's own (result, T_final)."""
+    found = refine_best(tracker, frame, T_given, result,
+                        local_hypotheses(T_centre, tracker.config, tracker.intrinsics), floor=need, need=need)
+    if found is None:
+        return result, T_final
+    r, p = found
+    r.recovered = True
+    return r, p
 
 
 def refine_best(tracker, frame, T_given, result, hypotheses, floor: float, need=None):
