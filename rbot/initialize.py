@@ -6,9 +6,11 @@
 2. The pose search of rbot.pose_search in the box under that model (rotation grid, depth from the
    box size, or from `distance` when given), the best candidates refined.
 3. Each candidate judged as it would track: a colour model learnt at the candidate itself, the
-   correspondence iterations again, the confidence under that model; best first.
+   correspondence iterations again, the confidence under that model (which favours every
+   candidate a little: it learnt its own colours) and under the box's model (the same for every
+   candidate; not clipped at 1, where several candidates would tie); ranked by the mean of the two.
 The tracker is reset at the best candidate (its colour model learnt there). When the next
-candidate is nearly as confident and a different pose (a rotation about the line of sight or a
+candidate scores nearly as well and is a different pose (a rotation about the line of sight or a
 symmetry the silhouette cannot tell apart), the result says so (`ambiguous`) and carries them.
 """
 from __future__ import annotations
@@ -25,8 +27,14 @@ from .pose_search import Candidate, PoseSearch, check_box
 
 #: The pose search from a box: a finer grid than re-detection's (162 directions x 12 in-plane angles,
 #: ~15 deg and 30 deg apart), and depths 0.95 / 1.05 / 1.15 x the one that fills the box (boxes from
-#: detectors are loose by a few per cent, which would put every hypothesis too near).
-INIT_SEARCH = dict(n_divides=2, n_inplane=12, depth_scales=(0.95, 1.05, 1.15), refine=64)
+#: detectors are loose by a few per cent, which would put every hypothesis too near); the best 160
+#: of the 5,832 refined coarsely (40 ms; 64 missed the L-bracket's true pose in 7 of 16 starts,
+#: 512 let more flips crowd it out of the candidates: docs/results.md).
+INIT_SEARCH = dict(n_divides=2, n_inplane=12, depth_scales=(0.95, 1.05, 1.15), refine=160)
+
+#: Candidates finished and judged (Tracker.initialize's n_candidates): 4 left the truth out after the
+#: coarse stage in 5 of 48 starts of the non-symmetric objects, where its finished score is the best.
+N_CANDIDATES = 8
 
 #: A body is found only if the best candidate, refined, has this contour contrast under the box's
 #: own colour model (box_confidence x box_separability: the raw contrast, not normalised). Measured:
@@ -34,7 +42,8 @@ INIT_SEARCH = dict(n_divides=2, n_inplane=12, depth_scales=(0.95, 1.05, 1.15), r
 #: (0.19 from its mp4), boxes without the body at most 0.20: the two overlap, see docs/results.md.
 MIN_BOX_CONTRAST = 0.24
 
-#: Candidates within this confidence of the best and more than AMBIGUOUS_DEG apart are ambiguous.
+#: Candidates within this score (mean of the two confidences) of the best and more than
+#: AMBIGUOUS_DEG apart are ambiguous.
 AMBIGUOUS_CONFIDENCE = 0.05
 AMBIGUOUS_DEG = 15.0
 
@@ -43,10 +52,11 @@ AMBIGUOUS_DEG = 15.0
 class InitResult:
     """found: a pose was found (see MIN_BOX_CONTRAST and the lost threshold);
     T_camera_body: the best candidate (None when nothing was found); confidence of it (under the
-    colour model learnt there); candidates: every refined candidate, best first; ambiguous: another
-    candidate is nearly as confident and a different pose (those candidates: alternatives);
-    box_separability: how well the box's
-    own colour model separates; box_confidence: the best candidate's confidence under it."""
+    colour model learnt there); candidates: every refined candidate, best first (by the mean of its
+    confidence and its confidence under the box's colours); ambiguous: another candidate scores
+    nearly as well and is a different pose (those candidates: alternatives); box_separability: how
+    well the box's own colour model separates; box_confidence: the best candidate's confidence
+    under it."""
 
     found: bool
     T_camera_body: np.ndarray | None
@@ -88,11 +98,12 @@ def _colour_model(tracker, histograms):
         tracker.histograms, tracker._separability_ref = saved
 
 
-def initialize(tracker, frame, box, distance: float | None = None, rotation=None, n_candidates: int = 4,
+def initialize(tracker, frame, box, distance: float | None = None, rotation=None, n_candidates: int | None = None,
                search: PoseSearch | None = None, min_contrast: float | None = None) -> InitResult:
     """Find the body in `box` (x, y, w, h px) of `frame` without a pose; see the module docstring.
     distance: approximate camera distance (m) of the body, e.g. from a depth sensor; rotation: a
-    rough 3x3 R_camera_body to try first; min_contrast: the found threshold (default
+    rough 3x3 R_camera_body to try first; n_candidates: how many are finished and judged (default
+    N_CANDIDATES); min_contrast: the found threshold (default
     MIN_BOX_CONTRAST; lower it for bodies that fill little of their box or compressed video, at
     the risk of taking an empty box for the body)."""
     frame = tracker.prepare_frame(frame)
@@ -104,11 +115,12 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
     if model is None:
         raise InputError(f"box {box} leaves no pixel inside or around it in the image")
     search = search or PoseSearch(tracker, **INIT_SEARCH)
+    n_candidates = N_CANDIDATES if n_candidates is None else int(n_candidates)
     first = None if rotation is None else check_rotation(rotation, "rotation")[None]
     Ts = search.hypotheses(box, depth=distance, first=first)
     with _colour_model(tracker, model):
         found = search.search(frame, box, Ts, n_candidates=n_candidates, n_first=0 if first is None else 1)
-    judged = []
+    judged, box_sep = [], model.separability()
     for c in found:  # as it would track: a colour model learnt at the candidate
         tracker.reset(frame, c.T_camera_body, _prepared=True)
         T, n = tracker.iterate(frame, c.T_camera_body, range(tracker.config.n_corr_iterations))
@@ -116,19 +128,28 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
         if p is not None:
             with _colour_model(tracker, model):
                 in_box = tracker.evaluate(frame, p, p, 0)[0].confidence  # the refined pose under the box's colours
-            judged.append((Candidate(p, r.confidence, r.n_valid_lines), in_box))
-    judged.sort(key=lambda j: -j[0].confidence)
-    box_sep = model.separability()
+            # the same contrast not clipped at 1: ranks candidates that all reach the box model's separability
+            contrast = tracker.backend.score(tracker.method, model, frame, p, tracker.occlusion)[2]
+            judged.append((Candidate(p, r.confidence, r.n_valid_lines), in_box, contrast / max(box_sep, 0.05)))
+    judged.sort(key=lambda j: -_score(j))
     if not judged:
         tracker.reset()
         return InitResult(False, None, 0.0, [], box_separability=box_sep)
-    best, best_box = judged[0]
+    best, best_box = judged[0][:2]
     tracker.reset(frame, best.T_camera_body, _prepared=True)
-    alternatives = [c for c, _ in judged[1:] if best.confidence - c.confidence <= AMBIGUOUS_CONFIDENCE and np.degrees(
-        rotation_angle(best.T_camera_body[:3, :3].T @ c.T_camera_body[:3, :3])) > AMBIGUOUS_DEG]
+    alternatives = [j[0] for j in judged[1:] if _score(judged[0]) - _score(j) <= AMBIGUOUS_CONFIDENCE and np.degrees(
+        rotation_angle(best.T_camera_body[:3, :3].T @ j[0].T_camera_body[:3, :3])) > AMBIGUOUS_DEG]
     threshold = MIN_BOX_CONTRAST if min_contrast is None else float(min_contrast)
     ok = best.confidence >= tracker.config.lost_threshold and best_box * box_sep >= threshold
     if not ok:
         tracker.reset()
-    return InitResult(ok, best.T_camera_body if ok else None, best.confidence, [c for c, _ in judged],
+    return InitResult(ok, best.T_camera_body if ok else None, best.confidence, [j[0] for j in judged],
                       bool(alternatives), alternatives, box_sep, best_box)
+
+
+def _score(judged) -> float:
+    """The rank of a judged candidate (candidate, box confidence, box contrast / box separability):
+    the mean of its confidence under its own colour model and its normalised contrast under the
+    box's, not clipped (96 starts of the three non-symmetric objects: 81 right, against 76 by the
+    first alone and 79 with the second clipped at 1; docs/results.md)."""
+    return 0.5 * (judged[0].confidence + judged[2])

@@ -13,6 +13,7 @@ re-detection (rbot.recovery.GlobalSearch) and of starting from a 2D box.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -21,15 +22,19 @@ from .geometry import exp_so3
 from .viewsphere import look_at_rotation, view_directions
 
 
+@lru_cache(maxsize=8)
 def rotations(n_divides: int = 1, n_inplane: int = 8) -> np.ndarray:
     """(K, 3, 3) R_camera_body: a camera on each of the 10*4^n + 2 view-sphere directions looking at
-    the body, turned about its line of sight by n_inplane angles."""
+    the body, turned about its line of sight by n_inplane angles. Made once per grid (read-only:
+    40 ms for the 1,944 rotations of a box start)."""
     out = []
     for p in view_directions(n_divides):
         R_cb = look_at_rotation(p).T
         for a in np.arange(n_inplane) * (2.0 * np.pi / n_inplane):
             out.append(exp_so3(np.array([0.0, 0.0, a])) @ R_cb)
-    return np.array(out)
+    out = np.array(out)
+    out.flags.writeable = False
+    return out
 
 
 def check_box(box, intrinsics) -> tuple:

@@ -151,7 +151,7 @@ class Tracker:
             self.update_colour_model(frame, T_final)
         return self._remember(result, refine, frame)                           # motion model, last good pose
 
-    def initialize(self, frame, box, distance=None, rotation=None, n_candidates: int = 4, min_contrast=None):
+    def initialize(self, frame, box, distance=None, rotation=None, n_candidates=None, min_contrast=None):
         """The pose in `box` (x, y, w, h px) without a pose given; resets there (rbot.initialize)."""
         from .initialize import initialize
 

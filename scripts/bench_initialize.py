@@ -8,7 +8,7 @@ to Tracker.initialize with the `rbot track` defaults and no pose; success = with
 overlap the body's. Writes one markdown table to stdout.
 
 Usage: .venv/bin/python scripts/bench_initialize.py ROOT [--starts 0 60 120 180]
-       [--variants a_regular b_dynamiclight c_noisy d_occlusion] [--symmetry mug=z ...]
+       [--variants a_regular b_dynamiclight c_noisy d_occlusion] [--symmetry mug=z ...] [--objects drill ...]
 """
 from __future__ import annotations
 
@@ -53,12 +53,13 @@ def main():
     ap.add_argument("--starts", type=int, nargs="+", default=[0, 60, 120, 180])
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
     ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS")
+    ap.add_argument("--objects", nargs="+", default=None, help="only these objects (default: all)")
     args = ap.parse_args()
     ds = RbotDataset(args.root)
     symmetry = parse_symmetry(args.symmetry)
     factory = make_tracker_factory("srt3d", **TRACK_DEFAULTS)
     rows = []
-    for obj in ds.objects:
+    for obj in args.objects or ds.objects:
         body, _ = factory.templates_of(ds, ds.mesh_path(obj), obj)
         axis = symmetry.get(obj)
         ok = ok_sym = among = ambiguous = empty_taken = empty_tried = 0

@@ -6,7 +6,7 @@ from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
 from rbot.bench.metrics import pose_errors
 from rbot.config import TRACK_DEFAULTS
 from rbot.errors import InputError
-from rbot.initialize import MIN_BOX_CONTRAST
+from rbot.initialize import MIN_BOX_CONTRAST, box_colour_model
 from rbot.method import Projection
 from conftest import requires_render
 
@@ -34,6 +34,23 @@ def test_initialize_from_the_true_box_finds_the_pose(scene):
     assert np.array_equal(tr.last_good_pose, r.T_camera_body)
     nxt = tr.track(img, r.T_camera_body)
     assert not nxt.lost and pose_errors(nxt.T_camera_body, T)[0] < 0.005
+
+
+@requires_render
+def test_candidates_are_ranked_by_both_colour_models(scene):
+    """Best first by the mean of each candidate's confidence (its own colour model) and its contrast
+    under the box's colour model, not clipped; box_confidence is the clipped one, in [0, 1]."""
+    _, t, T, img = scene
+    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS))
+    box = _box(t, T)
+    r = tr.initialize(img, box, n_candidates=6)
+    assert r.found and len(r.candidates) >= 2 and 0.0 <= r.box_confidence <= 1.0
+    model = box_colour_model(img, box, tr.config.n_bins)
+    sep = max(model.separability(), 0.05)
+    rank = [0.5 * (c.confidence + tr.backend.score(tr.method, model, img, c.T_camera_body)[2] / sep)
+            for c in r.candidates]
+    assert rank == sorted(rank, reverse=True), rank
+    assert r.alternatives == [] or all(rank[0] - rank[r.candidates.index(a)] <= 0.05 for a in r.alternatives)
 
 
 @requires_render
