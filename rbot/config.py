@@ -47,6 +47,9 @@ class TrackerConfig:
     doubt_threshold: with recovery, a frame that is not lost but less confident than this gets a
         second opinion: the recovery hypotheses around its own pose, one taken if it scores 0.05
         higher (rbot.recovery.LocalSearch.second_opinion); 0 turns it off.
+    restart_threshold: with motion_prediction, a frame less confident than this is tracked a second
+        time from the pose given (no prediction), and the more confident of the two kept: a velocity
+        taken from one bad frame is not extrapolated into the next (rbot.recovery.restart); 0: off.
     fast_motion_px: with motion_prediction, a frame whose predicted motion moves the body's image by
         at least this many pixels (the projected origin's shift plus the rotation angle x the body's
         radius, in px at its depth) is tracked with fast_motion_scales and fast_motion_iterations:
@@ -93,6 +96,7 @@ class TrackerConfig:
     global_min_confidence: float = 0.85
     correction_frames: int = 0
     doubt_threshold: float = 0.0
+    restart_threshold: float = 0.0
     fast_motion_px: float = 0.0
     prior_rotation: float = 0.0
     prior_translation: float = 0.0
@@ -156,6 +160,8 @@ class TrackerConfig:
         need(0.0 <= self.global_min_confidence <= 1.0, "global_min_confidence must be in [0, 1]")
         need(0 <= self.correction_frames <= 1000, "correction_frames must be in 0..1000")
         need(0.0 <= self.doubt_threshold <= 1.0, f"doubt_threshold must be in [0, 1] (0: off), got {self.doubt_threshold}")
+        need(0.0 <= self.restart_threshold <= 1.0,
+             f"restart_threshold must be in [0, 1] (0: off), got {self.restart_threshold}")
         need(self.prior_rotation >= 0 and self.prior_translation >= 0,
              "prior_rotation and prior_translation must be >= 0 (0: no pose prior)")
         need(self.fast_motion_px >= 0, f"fast_motion_px must be >= 0 px (0: off), got {self.fast_motion_px}")

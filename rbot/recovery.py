@@ -68,6 +68,17 @@ def _around(tracker, frame, T_given, result, T_final, T_centre, need: float):
     return r, p
 
 
+def restart(tracker, frame, T_given, result, T_final):
+    """(result, pose): the frame tracked again from T_given itself (the previous frame's pose, no
+    prediction) with the normal method; taken if it is more confident than the predicted start's."""
+    T, n = tracker.iterate(frame, T_given, range(tracker.config.n_corr_iterations))
+    r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
+    if p is None or r.confidence <= result.confidence:
+        result.n_iterations = r.n_iterations
+        return result, T_final
+    return r, p
+
+
 def refine_best(tracker, frame, T_given, result, hypotheses, floor: float, need=None):
     """Refine each hypothesis with the coarse correspondence iterations, keep the most confident
     above `floor`, finish it with the fine iterations: (result, pose) if that is no longer lost

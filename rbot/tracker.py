@@ -22,7 +22,7 @@ from .geometry import check_pose
 from .histograms import ColorHistograms
 from .method import Method, StageTimers
 from .motion import ConstantVelocity
-from .recovery import Recovery
+from .recovery import Recovery, restart
 
 
 @dataclass
@@ -143,6 +143,8 @@ class Tracker:
         method = self.method.for_frame(T_given, T)                             # a wider basin for fast motion
         T, n = self.iterate(frame, T, range(method.config.n_corr_iterations), method=method)  # iterations
         result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
+        if predict and result.confidence < cfg.restart_threshold:              # doubtful: from the given pose too
+            result, T_final = restart(self, frame, T_given, result, T_final)
         if cfg.recovery and self._last_good is not None and (result.lost or result.confidence < cfg.doubt_threshold):
             t0 = self.timers.tic()
             result, T_final = self.recovery.search(self, frame, T_given, result, T_final)

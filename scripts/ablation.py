@@ -57,6 +57,9 @@ CONFIGS = {
     "defaults, prior 10000 / 1000000": dict(TRACK_DEFAULTS, prior_rotation=10000.0, prior_translation=1000000.0),
     "defaults, second opinion below 0.7": dict(TRACK_DEFAULTS, doubt_threshold=0.7),
     "defaults, second opinion below 0.8": dict(TRACK_DEFAULTS, doubt_threshold=0.8),
+    "defaults, restart below 0.8": dict(TRACK_DEFAULTS, restart_threshold=0.8),
+    "defaults, restart below 0.85": dict(TRACK_DEFAULTS, restart_threshold=0.85),
+    "defaults, restart below 0.9": dict(TRACK_DEFAULTS, restart_threshold=0.9),
 }
 
 

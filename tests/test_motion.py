@@ -290,3 +290,31 @@ def test_second_opinion_replaces_a_doubtful_pose_only_by_a_clearly_better_one(sc
             assert r is doubtful and p is start
     with pytest.raises(Exception, match="doubt_threshold"):
         TrackerConfig(doubt_threshold=1.5)
+
+
+def test_restart_tracks_a_doubtful_frame_again_from_the_given_pose(scene):
+    """restart_threshold: a velocity learnt from a wrong jump (60 deg about the line of sight)
+    sends the prediction far off and the frame ends doubtful; tracked again from the pose given it
+    comes back to the truth. Without the option the same frame stays off; a frame that ends above
+    the threshold (a 4 cm jump the iterations undo) is the same with and without it."""
+    from rbot.geometry import exp_so3
+
+    body, t, T, frame = scene
+    z = T[:3, 3] / np.linalg.norm(T[:3, 3])
+    roll, shift = T.copy(), T.copy()
+    roll[:3, :3] = exp_so3(z * np.radians(60.0)) @ T[:3, :3]
+    shift[0, 3] += 0.04
+    out = {}
+    for jump, thr in (("roll", 0.0), ("roll", 0.85), ("shift", 0.0), ("shift", 0.5)):
+        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, restart_threshold=thr))
+        tr.reset(frame, T)
+        tr.motion.update(T)
+        tr.motion.update(roll if jump == "roll" else shift)  # the velocity, applied again to the pose given
+        out[jump, thr] = tr.track(frame, T)
+    assert pose_errors(out["roll", 0.0].T_camera_body, T)[1] > 10.0 and out["roll", 0.0].confidence < 0.85
+    e_t, e_r = pose_errors(out["roll", 0.85].T_camera_body, T)
+    assert e_t < 0.01 and e_r < 1.0 and out["roll", 0.85].confidence >= 0.85, (e_t, e_r)
+    assert out["shift", 0.0].confidence >= 0.5
+    assert np.array_equal(out["shift", 0.0].T_camera_body, out["shift", 0.5].T_camera_body)
+    with pytest.raises(Exception, match="restart_threshold"):
+        TrackerConfig(restart_threshold=-0.1)
