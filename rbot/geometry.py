@@ -204,3 +204,12 @@ def orthonormalize(R: np.ndarray) -> np.ndarray:
         U[:, -1] *= -1
         Q = U @ Vt
     return Q
+
+
+def polar_step(T: np.ndarray) -> np.ndarray:
+    """Copy of the 4x4 pose T with one Newton step of the polar decomposition on its rotation
+    (R <- 1.5 R - 0.5 R R^T R): removes round-off drift near a rotation without orthonormalize's SVD."""
+    T = T.copy()
+    R = T[:3, :3]
+    T[:3, :3] = 1.5 * R - 0.5 * R @ R.T @ R
+    return T

@@ -18,7 +18,7 @@ from .camera import Intrinsics
 from .config import PRESETS, TrackerConfig  # noqa: F401  (PRESETS re-exported)
 from .corrections import PoseHistory
 from .errors import InputError
-from .geometry import check_pose
+from .geometry import check_pose, polar_step
 from .histograms import ColorHistograms
 from .method import Method, StageTimers
 from .motion import ConstantVelocity
@@ -188,9 +188,7 @@ class Tracker:
         one polar step removes round-off drift from its rotation); with too few lines the result
         carries T_given, lost=True and None."""
         t0 = self.timers.tic()
-        T = T.copy()
-        R = T[:3, :3]
-        T[:3, :3] = 1.5 * R - 0.5 * R @ R.T @ R
+        T = polar_step(T)
         view, n_valid, confidence = self.backend.score(self.method, self.histograms, frame, T, self.occlusion)
         if n_valid < self.config.min_valid_lines:
             self.timers.toc("confidence", t0)

@@ -2,7 +2,7 @@
 resets, with the symmetry-aware success, loss detection against the silhouette IoU and the cost of
 lost frames.
 
-Usage: .venv/bin/python scripts/ablation.py ROOT [--variants ...] [--frame-step 1] [--symmetry mug=z]
+Usage: .venv/bin/python scripts/ablation.py ROOT [--variants ...] [--frame-step 1] [--symmetry mug=z@-0.02465,0,0]
        [--configs plain defaults ...] [--out table.md]
 Configurations (TrackerConfig overrides) are named in CONFIGS below.
 """
@@ -68,11 +68,11 @@ def main():
     ap.add_argument("root")
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
     ap.add_argument("--frame-step", type=int, default=1)
-    ap.add_argument("--symmetry", action="append", default=None, help="OBJECT=AXIS (repeatable; default mug=z)")
+    ap.add_argument("--symmetry", action="append", default=None, help="OBJECT=AXIS[@X,Y,Z] (repeatable; default mug=z@-0.02465,0,0: the bundled mug's cylinder axis)")
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS))
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    args.symmetry = args.symmetry or ["mug=z"]  # (append to a default list would keep the default too)
+    args.symmetry = args.symmetry or ["mug=z@-0.02465,0,0"]  # (append to a default list would keep the default too)
     scorer = make_scorer_factory(None, parse_symmetry(args.symmetry))
     rows = ["| configuration | RBOT protocol (%) | symmetry-aware (%) | no resets (%) | no resets, "
             "symmetry-aware (%) | losses | really wrong frames flagged (%) | good frames flagged (%) "

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from rbot.bench.dataset import RbotDataset
-from rbot.bench.metrics import pose_errors, symmetric_rotation_error_deg
+from rbot.bench.metrics import pose_errors, symmetric_pose_errors
 from rbot.cli import make_tracker_factory
 from rbot.cli.evaluate import parse_settings, parse_symmetry
 from rbot.config import TRACK_DEFAULTS
@@ -44,9 +44,7 @@ def run(factory, ds, obj, variant, delay, every, force, axis, n_frames=None, cor
             applied += c.applied
             refused += not c.applied
             T = c.T_camera_body
-        e_t, e_r = pose_errors(T, poses[i])
-        if axis is not None:
-            e_r = symmetric_rotation_error_deg(T[:3, :3], poses[i][:3, :3], axis)
+        e_t, e_r = pose_errors(T, poses[i]) if axis is None else symmetric_pose_errors(T, poses[i], *axis)
         ok.append(e_t <= 0.05 and e_r <= 5.0)
     return np.array(ok), applied, refused, cost, cost_rt
 

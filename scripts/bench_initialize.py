@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from rbot.bench.dataset import RbotDataset
-from rbot.bench.metrics import pose_errors, symmetric_rotation_error_deg
+from rbot.bench.metrics import pose_errors, symmetric_pose_errors
 from rbot.cli import make_tracker_factory
 from rbot.cli.evaluate import parse_symmetry
 from rbot.config import TRACK_DEFAULTS
@@ -79,7 +79,7 @@ def main():
                     e_t, e_r = pose_errors(res.T_camera_body, poses[k])
                     ok += e_t <= 0.05 and e_r <= 5.0
                     if axis is not None:
-                        e_r = symmetric_rotation_error_deg(res.T_camera_body[:3, :3], poses[k][:3, :3], axis)
+                        e_t, e_r = symmetric_pose_errors(res.T_camera_body, poses[k], *axis)
                     ok_sym += e_t <= 0.05 and e_r <= 5.0
                     among += any(pose_errors(P, poses[k])[0] <= 0.05 and pose_errors(P, poses[k])[1] <= 5.0
                                  for P in [res.T_camera_body] + [c.T_camera_body for c in res.alternatives])

@@ -24,7 +24,7 @@ import numpy as np
 
 from rbot import RBOT_INTRINSICS, Body, TemplateConfig, Tracker, TrackerConfig
 from rbot.templates import cached_templates
-from rbot.bench.metrics import pose_errors, symmetric_rotation_error_deg
+from rbot.bench.metrics import pose_errors, symmetric_pose_errors
 from rbot.bench.render import Renderer
 from rbot.bench.sequence import MovingBackground
 from rbot.config import TRACK_DEFAULTS
@@ -34,7 +34,8 @@ ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = {"defaults": dict(TRACK_DEFAULTS), "global": dict(TRACK_DEFAULTS, global_search=True),
            "plain": {}}
 VISIBLE, BACK = 10, 20
-SYMMETRY = {"mug": np.array([0.0, 0.0, 1.0])}  # judged by the rotation of its axis (a body of revolution)
+# judged by the rotation of its axis (a body of revolution): the z line through its cylinder's centre
+SYMMETRY = {"mug": ((0.0, 0.0, 1.0), (-0.02465, 0.0, 0.0))}
 
 
 def scene(rng, turn_deg: float, absent: int):
@@ -84,9 +85,7 @@ def run(tracker, frames, poses, axis=None):
         if poses[i] is None:
             taken += not r.lost
         elif i >= back_at and first_good is None:
-            e_t, e_r = pose_errors(T, poses[i])
-            if axis is not None:
-                e_r = symmetric_rotation_error_deg(T[:3, :3], poses[i][:3, :3], axis)
+            e_t, e_r = pose_errors(T, poses[i]) if axis is None else symmetric_pose_errors(T, poses[i], *axis)
             if e_t <= 0.05 and e_r <= 5.0 and not r.lost:
                 first_good = i - back_at
     return first_good is not None, first_good, taken, lost_ms

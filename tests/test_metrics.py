@@ -58,6 +58,52 @@ def test_symmetric_rotation_error_ignores_the_axis():
     assert abs(symmetric_rotation_error_deg(tilted, R, [0, 0, 1]) - 7.0) < 1e-6
 
 
+def test_symmetric_pose_errors_turn_the_truth_about_the_axis_line():
+    """A body turned about a symmetry line that misses its origin (the bundled mug: its cylinder's
+    axis is 24.65 mm from the middle of its box) is at a pose equal to the truth: no translation
+    error once the line is given, 2 r sin(theta / 2) when it is taken through the origin; a real
+    shift or tilt still counts; random rotations agree with a brute-force search over the angle."""
+    from rbot.bench.metrics import symmetric_pose_errors
+    from rbot.geometry import exp_so3
+
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(np.array([0.3, -0.2, 0.5]))
+    T[:3, 3] = [0.05, -0.02, 0.6]
+    c = np.array([-0.02465, 0.0, 0.0])
+    theta = np.radians(100.0)
+    S = exp_so3(np.array([0.0, 0.0, theta]))
+    turned = T.copy()
+    turned[:3, :3] = T[:3, :3] @ S
+    turned[:3, 3] = T[:3, 3] + T[:3, :3] @ (c - S @ c)
+    e_t, e_r = symmetric_pose_errors(turned, T, [0, 0, 1], c)
+    assert e_t < 1e-12 and e_r < 1e-6
+    e_t0, _ = symmetric_pose_errors(turned, T, [0, 0, 1])
+    assert e_t0 == pytest.approx(2 * 0.02465 * np.sin(theta / 2))
+    shifted = turned.copy()
+    shifted[:3, 3] += [0.0, 0.03, 0.0]
+    assert symmetric_pose_errors(shifted, T, [0, 0, 1], c)[0] == pytest.approx(0.03)
+    rng = np.random.default_rng(0)
+    grid = np.linspace(-np.pi, np.pi, 7201)
+    for _ in range(20):
+        E = T.copy()
+        E[:3, :3] = T[:3, :3] @ exp_so3(rng.normal(size=3))
+        E[:3, 3] += rng.normal(scale=0.02, size=3)
+        a = grid[np.argmin([np.linalg.norm(E[:3, :3] - T[:3, :3] @ exp_so3(np.array([0.0, 0.0, g]))) for g in grid])]
+        t_sym = T[:3, 3] + T[:3, :3] @ (c - exp_so3(np.array([0.0, 0.0, a])) @ c)
+        assert symmetric_pose_errors(E, T, [0, 0, 1], c)[0] == pytest.approx(np.linalg.norm(E[:3, 3] - t_sym), abs=1e-4)
+
+
+def test_parse_symmetry_with_a_point_on_the_axis():
+    from rbot.cli.evaluate import parse_symmetry
+    from rbot.errors import InputError
+
+    assert parse_symmetry(["mug=z@-0.02465,0,0", "bottle=0,0,2"]) == {
+        "mug": ((0.0, 0.0, 1.0), (-0.02465, 0.0, 0.0)), "bottle": ((0.0, 0.0, 2.0), (0.0, 0.0, 0.0))}
+    for bad in ("mug", "mug=z@1,2", "mug=z@a,b,c", "mug=0,0,0", "mug=z@nan,0,0"):
+        with pytest.raises(InputError, match="symmetry"):
+            parse_symmetry([bad])
+
+
 def test_silhouette_iou_by_ray_casting():
     import trimesh
 

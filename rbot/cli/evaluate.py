@@ -1,6 +1,8 @@
 """`rbot evaluate`: the RBOT protocol on RBOT, BCOT or BOP datasets; the tracker factory it uses."""
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 
 class TrackerFactory:
@@ -80,7 +82,8 @@ def add_parser(sub):
     p.add_argument("--no-resets", action="store_true",
                    help="the user's protocol: no ground-truth resets after frame 0 (counts losses and recoveries)")
     p.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS",
-                   help="body-frame symmetry axis of an object (x, y, z or three numbers, e.g. mug=z): adds the "
+                   help="body-frame symmetry axis of an object (x, y, z or three numbers, then optionally @X,Y,Z: a "
+                        "point on it in metres, default the origin; e.g. mug=z@-0.02465,0,0): adds the "
                         "symmetry-aware success beside the RBOT rule (repeatable)")
     p.add_argument("--no-scores", action="store_true",
                    help="skip ADD / ADD-S, symmetry-aware success and silhouette IoU (loss detection) per frame")
@@ -118,20 +121,25 @@ def parse_settings(items) -> dict:
 
 
 def parse_symmetry(items) -> dict:
-    """{'mug': (0, 0, 1)} from ['mug=z'] (axis x, y, z or 'ax,ay,az')."""
+    """{'mug': ((0, 0, 1), (-0.02465, 0, 0))} from ["mug=z@-0.02465,0,0"]: per object the body-frame
+    symmetry axis (x, y, z or 'ax,ay,az') and a point on it in metres (after '@'; default the
+    origin), for rbot.bench.metrics.symmetric_pose_errors."""
     from ..errors import InputError
 
     out = {}
     for item in items:
-        name, sep, axis = item.partition("=")
+        name, sep, spec = item.partition("=")
+        axis, at, point = spec.partition("@")
         axes = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
         try:
             a = axes[axis.strip().lower()] if axis.strip().lower() in axes else tuple(float(v) for v in axis.split(","))
+            c = tuple(float(v) for v in point.split(",")) if at else (0.0, 0.0, 0.0)
         except ValueError:
-            a = ()
-        if not sep or not name or len(a) != 3 or not any(a):
-            raise InputError(f"--symmetry {item!r}: expected OBJECT=AXIS with AXIS x, y, z or three numbers")
-        out[name] = a
+            a = c = ()
+        if not sep or not name or len(a) != 3 or not any(a) or len(c) != 3 or not all(map(math.isfinite, a + c)):
+            raise InputError(f"--symmetry {item!r}: expected OBJECT=AXIS[@X,Y,Z] with AXIS x, y, z or three numbers "
+                             "and a point on the axis in body-frame metres (e.g. mug=z@-0.02465,0,0)")
+        out[name] = (a, c)
     return out
 
 
@@ -146,7 +154,9 @@ class ScorerFactory:
         from ..body import Body
 
         b = Body.from_file(ds.mesh_path(obj), self.mesh_unit if self.mesh_unit is not None else ds.mesh_unit, name=obj)
-        return Scorer(b.vertices, b.faces, b.diameter, self.symmetry.get(obj))
+        sym = self.symmetry.get(obj)  # an axis (3,), or (axis, point on it) as parse_symmetry gives
+        axis, point = (None, None) if sym is None else (sym, None) if len(sym) == 3 else sym
+        return Scorer(b.vertices, b.faces, b.diameter, axis, symmetry_point=point)
 
 
 def make_scorer_factory(mesh_unit=None, symmetry=None):
