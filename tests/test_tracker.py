@@ -384,3 +384,30 @@ def test_multi_body_far_apart_tracks_as_independent_trackers(templates_cache):
     got = mt.track(img, start)
     for r, tr, S in zip(got, singles, start):
         assert np.array_equal(r.T_camera_body, tr.track(img, S).T_camera_body)
+
+
+def test_multi_body_restarts_a_doubtful_body_as_a_tracker_does(templates_cache):
+    """restart_threshold in MultiTracker: a body sent far off by a wrong velocity (60 deg about its
+    line of sight) is tracked again from the pose given, exactly as a lone Tracker with the same
+    configuration and velocity does, and ends on the truth."""
+    b1, t1 = templates_cache("drill")
+    b2, t2 = templates_cache("lbracket")
+    T1 = _pose([0.4, 2.2, 0.3], [-0.2, 0.0, 0.9])
+    T2 = _pose([1.0, 0.5, -0.3], [0.16, 0.02, 0.7])
+    img = render_over_photo([b1, b2], [T1, T2], seed=3)
+    cfg = TrackerConfig(motion_prediction=True, restart_threshold=0.85)
+    z = T1[:3, 3] / np.linalg.norm(T1[:3, 3])
+    jump = T1.copy()
+    jump[:3, :3] = exp_so3(z * np.radians(60.0)) @ T1[:3, :3]
+    mt = MultiTracker([b1, b2], [t1, t2], CAM, cfg)
+    mt.reset(img, [T1, T2])
+    single = Tracker(t1, CAM, cfg)
+    single.reset(img, T1)
+    for tr in (mt.trackers[0], single):
+        tr.motion.update(T1)
+        tr.motion.update(jump)
+    got = mt.track(img, [T1, T2])
+    alone = single.track(img, T1)
+    assert np.array_equal(got[0].T_camera_body, alone.T_camera_body)
+    e_t, e_r = pose_errors(got[0].T_camera_body, T1)
+    assert e_t < 0.01 and e_r < 2.0 and got[0].confidence >= 0.85, (e_t, e_r)
