@@ -50,6 +50,8 @@ class TrackerConfig:
     restart_threshold: with motion_prediction, a frame less confident than this is tracked a second
         time from the pose given (no prediction), and the more confident of the two kept: a velocity
         taken from one bad frame is not extrapolated into the next (rbot.recovery.restart); 0: off.
+    restart_min_px: a restart is tried only when the prediction moved the body's image by at least
+        this much (rbot.motion.image_motion_px): from closer starts both end at the same pose.
     fast_motion_px: with motion_prediction, a frame whose predicted motion moves the body's image by
         at least this many pixels (the projected origin's shift plus the rotation angle x the body's
         radius, in px at its depth) is tracked with fast_motion_scales and fast_motion_iterations:
@@ -97,6 +99,7 @@ class TrackerConfig:
     correction_frames: int = 0
     doubt_threshold: float = 0.0
     restart_threshold: float = 0.0
+    restart_min_px: float = 5.0
     fast_motion_px: float = 0.0
     prior_rotation: float = 0.0
     prior_translation: float = 0.0
@@ -162,6 +165,7 @@ class TrackerConfig:
         need(0.0 <= self.doubt_threshold <= 1.0, f"doubt_threshold must be in [0, 1] (0: off), got {self.doubt_threshold}")
         need(0.0 <= self.restart_threshold <= 1.0,
              f"restart_threshold must be in [0, 1] (0: off), got {self.restart_threshold}")
+        need(self.restart_min_px >= 0, f"restart_min_px must be >= 0 px, got {self.restart_min_px}")
         need(self.prior_rotation >= 0 and self.prior_translation >= 0,
              "prior_rotation and prior_translation must be >= 0 (0: no pose prior)")
         need(self.fast_motion_px >= 0, f"fast_motion_px must be >= 0 px (0: off), got {self.fast_motion_px}")

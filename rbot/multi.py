@@ -191,7 +191,7 @@ class MultiTracker:
             T, n = tr.iterate(frame, start[k], range(method.config.n_corr_iterations), method=method)
             results[k], T_final = tr.evaluate(frame, T0[k], T, n)
             if start[k] is not T0[k] and results[k].confidence < tr.config.restart_threshold:  # as Tracker does
-                results[k], T_final = restart(tr, frame, T0[k], results[k], T_final)
+                results[k], T_final = restart(tr, frame, T0[k], start[k], results[k], T_final)
             if T_final is not None:
                 tr.update_colour_model(frame, T_final)
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .geometry import exp_so3
+from .motion import image_motion_px
 
 DOUBT_MARGIN = 0.05  # how much more confident a second opinion must be than the doubtful pose
 
@@ -68,10 +69,15 @@ def _around(tracker, frame, T_given, result, T_final, T_centre, need: float):
     return r, p
 
 
-def restart(tracker, frame, T_given, result, T_final):
+def restart(tracker, frame, T_given, T_start, result, T_final):
     """(result, pose): the frame tracked again from T_given itself (the previous frame's pose, no
-    prediction) with the normal method; taken if it is more confident than the predicted start's."""
-    T, n = tracker.iterate(frame, T_given, range(tracker.config.n_corr_iterations))
+    prediction) with the normal method; taken if it is more confident than the one from the
+    predicted start T_start. Not tried when the prediction moved the body's image by less than
+    config.restart_min_px: from starts that close the iterations end at the same pose."""
+    cfg = tracker.config
+    if image_motion_px(T_given, T_start, 0.5 * tracker.templates.diameter, tracker.intrinsics) < cfg.restart_min_px:
+        return result, T_final
+    T, n = tracker.iterate(frame, T_given, range(cfg.n_corr_iterations))
     r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
     if p is None or r.confidence <= result.confidence:
         result.n_iterations = r.n_iterations

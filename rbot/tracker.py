@@ -137,14 +137,14 @@ class Tracker:
         T_given = check_pose(T_camera_body)
         self.timers.clear()
         predict = cfg.motion_prediction and not refine
-        T = self.motion.predict(T_given) if predict else T_given               # predict
-        if not self._colour_model_ready(frame, T):                             # initialise the colour model
+        start = self.motion.predict(T_given) if predict else T_given           # predict
+        if not self._colour_model_ready(frame, start):                         # initialise the colour model
             return self._remember(TrackResult(T_given, 0, 0.0, True, 0), refine, frame)
-        method = self.method.for_frame(T_given, T)                             # a wider basin for fast motion
-        T, n = self.iterate(frame, T, range(method.config.n_corr_iterations), method=method)  # iterations
+        method = self.method.for_frame(T_given, start)                         # a wider basin for fast motion
+        T, n = self.iterate(frame, start, range(method.config.n_corr_iterations), method=method)  # iterations
         result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
         if predict and result.confidence < cfg.restart_threshold:              # doubtful: from the given pose too
-            result, T_final = restart(self, frame, T_given, result, T_final)
+            result, T_final = restart(self, frame, T_given, start, result, T_final)
         if cfg.recovery and self._last_good is not None and (result.lost or result.confidence < cfg.doubt_threshold):
             t0 = self.timers.tic()
             result, T_final = self.recovery.search(self, frame, T_given, result, T_final)

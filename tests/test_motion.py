@@ -305,16 +305,21 @@ def test_restart_tracks_a_doubtful_frame_again_from_the_given_pose(scene):
     roll[:3, :3] = exp_so3(z * np.radians(60.0)) @ T[:3, :3]
     shift[0, 3] += 0.04
     out = {}
-    for jump, thr in (("roll", 0.0), ("roll", 0.85), ("shift", 0.0), ("shift", 0.5)):
-        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, restart_threshold=thr))
+    for jump, thr, px in (("roll", 0.0, 5.0), ("roll", 0.85, 5.0), ("roll", 0.85, 1e6), ("shift", 0.0, 5.0),
+                          ("shift", 0.5, 5.0)):
+        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, restart_threshold=thr, restart_min_px=px))
         tr.reset(frame, T)
         tr.motion.update(T)
         tr.motion.update(roll if jump == "roll" else shift)  # the velocity, applied again to the pose given
-        out[jump, thr] = tr.track(frame, T)
+        out["gated" if px == 1e6 else (jump, thr)] = tr.track(frame, T)
     assert pose_errors(out["roll", 0.0].T_camera_body, T)[1] > 10.0 and out["roll", 0.0].confidence < 0.85
     e_t, e_r = pose_errors(out["roll", 0.85].T_camera_body, T)
     assert e_t < 0.01 and e_r < 1.0 and out["roll", 0.85].confidence >= 0.85, (e_t, e_r)
+    # restart_min_px: a prediction that moved the image by less is not tried again (here: every one)
+    assert np.array_equal(out["gated"].T_camera_body, out["roll", 0.0].T_camera_body)
     assert out["shift", 0.0].confidence >= 0.5
     assert np.array_equal(out["shift", 0.0].T_camera_body, out["shift", 0.5].T_camera_body)
     with pytest.raises(Exception, match="restart_threshold"):
         TrackerConfig(restart_threshold=-0.1)
+    with pytest.raises(Exception, match="restart_min_px"):
+        TrackerConfig(restart_min_px=-1.0)
