@@ -216,4 +216,4 @@ PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}
 #: histogram bins per channel, and the wide basin (fast_motion_scales, fast_motion_iterations) for
 #: frames whose predicted motion is 30 px or more.
 TRACK_DEFAULTS = dict(motion_prediction=True, recovery=True, normalised_confidence=True, n_bins=16,
-                      reference_separability=True, fast_motion_px=30.0)
+                      reference_separability=True, fast_motion_px=30.0, restart_threshold=0.85)

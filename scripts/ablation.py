@@ -51,6 +51,7 @@ CONFIGS = {
     "defaults, wider basin (scales 9 7 5 2 1, 12 iterations) above 30 px": dict(
         PREVIOUS, fast_motion_px=30.0, fast_motion_scales=(9, 7, 5, 2, 1), fast_motion_iterations=12),
     "rbot track defaults": dict(TRACK_DEFAULTS),
+    "defaults without the restart (the fourth session's)": dict(TRACK_DEFAULTS, restart_threshold=0.0),
     "defaults, prior 500 / 50000": dict(TRACK_DEFAULTS, prior_rotation=500.0, prior_translation=50000.0),
     "defaults, prior 2000 / 200000": dict(TRACK_DEFAULTS, prior_rotation=2000.0, prior_translation=200000.0),
     "defaults, prior 4000 / 400000": dict(TRACK_DEFAULTS, prior_rotation=4000.0, prior_translation=400000.0),
@@ -59,6 +60,7 @@ CONFIGS = {
     "defaults, second opinion below 0.8": dict(TRACK_DEFAULTS, doubt_threshold=0.8),
     "defaults, restart below 0.8": dict(TRACK_DEFAULTS, restart_threshold=0.8),
     "defaults, restart below 0.85": dict(TRACK_DEFAULTS, restart_threshold=0.85),
+    "defaults, restart below 0.85, every start": dict(TRACK_DEFAULTS, restart_threshold=0.85, restart_min_px=0.0),
     "defaults, restart below 0.9": dict(TRACK_DEFAULTS, restart_threshold=0.9),
 }
 

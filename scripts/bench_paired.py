@@ -3,9 +3,9 @@ trackers on the same frames, their track() calls alternated (A B, then B A on th
 that the drift of this VM's speed (up to 2x within minutes) falls on both alike. Reports the mean
 and median per-frame difference with a bootstrap 95 % interval.
 
-Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain] [--b prediction|defaults|two-bodies|two-trackers]
-       [--frames 200] [--passes 3] [--threads N]
-ROOT: rendered RBOT-style sequences (a_regular of every object; for --b two-bodies the d_occlusion
+Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain|defaults-no-restart]
+       [--b prediction|defaults|two-bodies|two-trackers] [--frames 200] [--passes 3] [--threads N] [--variant c_noisy]
+ROOT: rendered RBOT-style sequences (a_regular of every object, or --variant; for --b two-bodies the d_occlusion
 frames, A one body and B a MultiTracker of the body and the occluder, as d_occlusion_modeled; for
 --b two-trackers B is two independent Trackers of the same two bodies, without occlusion: the
 floor that a MultiTracker's occlusion handling adds to; --threads N: the MultiTracker tracks its
@@ -27,7 +27,8 @@ from rbot.bench.dataset import RbotDataset
 from rbot.cli import make_tracker_factory
 from rbot.config import TRACK_DEFAULTS
 
-CONFIGS = {"plain": {}, "prediction": dict(motion_prediction=True), "defaults": dict(TRACK_DEFAULTS)}
+CONFIGS = {"plain": {}, "prediction": dict(motion_prediction=True), "defaults": dict(TRACK_DEFAULTS),
+           "defaults-no-restart": dict(TRACK_DEFAULTS, restart_threshold=0.0)}
 
 
 class _Independent:
@@ -65,13 +66,14 @@ def main():
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--passes", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1, help="--b two-bodies: MultiTracker(threads=N)")
+    ap.add_argument("--variant", default="a_regular", help="the frames of one configuration against another")
     args = ap.parse_args()
     ds = RbotDataset(args.root)
     gt = ds.poses_first
     fa = make_tracker_factory("srt3d", **CONFIGS[args.a])
     two = args.b in ("two-bodies", "two-trackers")
     fb = make_tracker_factory("srt3d", **CONFIGS[args.a if two else args.b])
-    variant = "d_occlusion" if two else "a_regular"
+    variant = "d_occlusion" if two else args.variant
     ta, tb = [], []
     for p in range(args.passes + 1):  # pass 0 warms caches and the compiled code
         for o in ds.objects:
