@@ -51,7 +51,9 @@ class TrackerConfig:
         time from the pose given (no prediction), and the more confident of the two kept: a velocity
         taken from one bad frame is not extrapolated into the next (rbot.recovery.restart); 0: off.
     restart_min_px: a restart is tried only when the prediction moved the body's image by at least
-        this much (rbot.motion.image_motion_px): from closer starts both end at the same pose.
+        this much (rbot.motion.image_motion_px); 0 (default): always. 5 px saves most restarts on
+        noisy frames, but a slow drift comes with a small wrong velocity: on 1000 frames without
+        resets it lost 8 points (docs/results.md).
     fast_motion_px: with motion_prediction, a frame whose predicted motion moves the body's image by
         at least this many pixels (the projected origin's shift plus the rotation angle x the body's
         radius, in px at its depth) is tracked with fast_motion_scales and fast_motion_iterations:
@@ -99,7 +101,7 @@ class TrackerConfig:
     correction_frames: int = 0
     doubt_threshold: float = 0.0
     restart_threshold: float = 0.0
-    restart_min_px: float = 5.0
+    restart_min_px: float = 0.0
     fast_motion_px: float = 0.0
     prior_rotation: float = 0.0
     prior_translation: float = 0.0

@@ -73,7 +73,7 @@ def restart(tracker, frame, T_given, T_start, result, T_final):
     """(result, pose): the frame tracked again from T_given itself (the previous frame's pose, no
     prediction) with the normal method; taken if it is more confident than the one from the
     predicted start T_start. Not tried when the prediction moved the body's image by less than
-    config.restart_min_px: from starts that close the iterations end at the same pose."""
+    config.restart_min_px (default 0: always)."""
     cfg = tracker.config
     if image_motion_px(T_given, T_start, 0.5 * tracker.templates.diameter, tracker.intrinsics) < cfg.restart_min_px:
         return result, T_final

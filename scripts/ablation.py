@@ -61,6 +61,8 @@ CONFIGS = {
     "defaults, restart below 0.8": dict(TRACK_DEFAULTS, restart_threshold=0.8),
     "defaults, restart below 0.85": dict(TRACK_DEFAULTS, restart_threshold=0.85),
     "defaults, restart below 0.85, every start": dict(TRACK_DEFAULTS, restart_threshold=0.85, restart_min_px=0.0),
+    "defaults, restart below 0.85, predicted 5 px or more": dict(TRACK_DEFAULTS, restart_threshold=0.85,
+                                                                 restart_min_px=5.0),
     "defaults, restart below 0.9": dict(TRACK_DEFAULTS, restart_threshold=0.9),
 }
 
