@@ -62,6 +62,7 @@ def main():
                     help="a TrackerConfig field on top of the rbot track defaults (repeatable)")
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
     ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS")
+    ap.add_argument("--objects", nargs="+", default=None, help="only these objects (default: all)")
     args = ap.parse_args()
     ds = RbotDataset(args.root)
     symmetry = parse_symmetry(args.symmetry)
@@ -75,7 +76,7 @@ def main():
     print("| object | no corrections | with corrections | applied / refused | cost per correction median / max (ms) | "
           "re-tracking ones: count, median / max (ms) |\n|---|---|---|---|---|---|")
     all_plain, all_corr, all_cost, all_rt = [], [], [], []
-    for obj in ds.objects:
+    for obj in args.objects or ds.objects:
         plain, corr, cost, rt, app, ref = [], [], [], [], 0, 0
         for v in args.variants:
             axis = symmetry.get(obj)
