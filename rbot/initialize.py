@@ -53,7 +53,7 @@ class InitResult:
     """found: a pose was found (see MIN_BOX_CONTRAST and the lost threshold);
     T_camera_body: the best candidate (None when nothing was found); confidence of it (under the
     colour model learnt there); candidates: every refined candidate, best first (by the mean of its
-    confidence and its confidence under the box's colours); ambiguous: another candidate scores
+    confidence and its normalised contrast under the box's colours, not clipped); ambiguous: another candidate scores
     nearly as well and is a different pose (those candidates: alternatives); box_separability: how
     well the box's own colour model separates; box_confidence: the best candidate's confidence
     under it."""

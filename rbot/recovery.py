@@ -73,9 +73,11 @@ def restart(tracker, frame, T_given, T_start, result, T_final):
     """(result, pose): the frame tracked again from T_given itself (the previous frame's pose, no
     prediction) with the normal method; taken if it is more confident than the one from the
     predicted start T_start. Not tried when the prediction moved the body's image by less than
-    config.restart_min_px (default 0: always)."""
+    config.restart_min_px (default 0: always), nor when the start was T_given itself (no velocity yet:
+    the same iterations would give the same pose)."""
     cfg = tracker.config
-    if image_motion_px(T_given, T_start, 0.5 * tracker.templates.diameter, tracker.intrinsics) < cfg.restart_min_px:
+    if np.array_equal(T_start, T_given) or (cfg.restart_min_px > 0 and image_motion_px(
+            T_given, T_start, 0.5 * tracker.templates.diameter, tracker.intrinsics) < cfg.restart_min_px):
         return result, T_final
     T, n = tracker.iterate(frame, T_given, range(cfg.n_corr_iterations))
     r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
