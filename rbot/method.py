@@ -57,10 +57,14 @@ class Method:
         wide basin (fast_motion) when the predicted motion moves the body's image by at least
         config.fast_motion_px (rbot.motion.image_motion_px), else this one."""
         px = self.config.fast_motion_px
-        if px > 0 and T_start is not T_given and image_motion_px(
-                T_given, T_start, 0.5 * self.templates.diameter, self.intrinsics) >= px:
+        if px > 0 and T_start is not T_given and self.image_motion_px(T_given, T_start) >= px:
             return self.fast_motion()
         return self
+
+    def image_motion_px(self, T_from, T_to) -> float:
+        """How far (px) this body's image moves from pose T_from to T_to (rbot.motion.image_motion_px
+        with half the template diameter as radius)."""
+        return image_motion_px(T_from, T_to, 0.5 * self.templates.diameter, self.intrinsics)
 
     def line_weights(self, lines, i: int) -> np.ndarray:
         """(M,) weight of each line in correspondence iteration i: 1 (SRT3D), or ICG's

@@ -13,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 from .geometry import exp_so3
-from .motion import image_motion_px
 
 DOUBT_MARGIN = 0.05  # how much more confident a second opinion must be than the doubtful pose
 
@@ -76,8 +75,8 @@ def restart(tracker, frame, T_given, T_start, result, T_final):
     config.restart_min_px (default 0: always), nor when the start was T_given itself (no velocity yet:
     the same iterations would give the same pose)."""
     cfg = tracker.config
-    if np.array_equal(T_start, T_given) or (cfg.restart_min_px > 0 and image_motion_px(
-            T_given, T_start, 0.5 * tracker.templates.diameter, tracker.intrinsics) < cfg.restart_min_px):
+    if np.array_equal(T_start, T_given) or (
+            cfg.restart_min_px > 0 and tracker.method.image_motion_px(T_given, T_start) < cfg.restart_min_px):
         return result, T_final
     T, n = tracker.iterate(frame, T_given, range(cfg.n_corr_iterations))
     r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
