@@ -61,7 +61,7 @@ def main():
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="a TrackerConfig field on top of the rbot track defaults (repeatable)")
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
-    ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS")
+    ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS[@X,Y,Z][:N]")
     ap.add_argument("--objects", nargs="+", default=None, help="only these objects (default: all)")
     args = ap.parse_args()
     ds = RbotDataset(args.root)

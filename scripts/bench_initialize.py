@@ -52,7 +52,7 @@ def main():
     ap.add_argument("root")
     ap.add_argument("--starts", type=int, nargs="+", default=[0, 60, 120, 180])
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
-    ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS")
+    ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS[@X,Y,Z][:N]")
     ap.add_argument("--objects", nargs="+", default=None, help="only these objects (default: all)")
     args = ap.parse_args()
     ds = RbotDataset(args.root)

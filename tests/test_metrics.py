@@ -93,13 +93,43 @@ def test_symmetric_pose_errors_turn_the_truth_about_the_axis_line():
         assert symmetric_pose_errors(E, T, [0, 0, 1], c)[0] == pytest.approx(np.linalg.norm(E[:3, 3] - t_sym), abs=1e-4)
 
 
+def test_a_discrete_symmetry_forgives_only_its_own_turns():
+    """A body of order 2 about z (the shampoo bottle: its flat section repeats every 180 deg, not at
+    every angle): the truth turned by 180 deg about the line is no error, by 90 deg it is 90 deg,
+    and a small error on top of the turn is that error; the continuous rule forgave all three."""
+    from rbot.bench.metrics import pose_errors, symmetric_pose_errors
+    from rbot.geometry import exp_so3
+
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(np.array([0.2, 0.4, -0.1]))
+    T[:3, 3] = [0.01, 0.02, 0.5]
+    c = np.array([0.004, -0.003, 0.0])
+
+    def turned(deg, extra=np.zeros(3)):
+        S = exp_so3(np.array([0.0, 0.0, np.radians(deg)]))
+        E = T.copy()
+        E[:3, :3] = T[:3, :3] @ S @ exp_so3(extra)
+        E[:3, 3] = T[:3, 3] + T[:3, :3] @ (c - S @ c)
+        return E
+
+    e_t, e_r = symmetric_pose_errors(turned(180.0), T, [0, 0, 1], c, order=2)
+    assert e_t < 1e-12 and e_r < 1e-6
+    assert symmetric_pose_errors(turned(90.0), T, [0, 0, 1], c, order=2)[1] == pytest.approx(90.0)
+    assert symmetric_pose_errors(turned(90.0), T, [0, 0, 1], c)[1] < 1e-6  # what the continuous rule said
+    extra = np.radians(3.0) * np.array([1.0, 0.0, 0.0])
+    assert symmetric_pose_errors(turned(180.0, extra), T, [0, 0, 1], c, order=2)[1] == pytest.approx(3.0)
+    assert symmetric_pose_errors(turned(0.0, extra), T, [0, 0, 1], c, order=2) == pytest.approx(
+        pose_errors(turned(0.0, extra), T))
+
+
 def test_parse_symmetry_with_a_point_on_the_axis():
     from rbot.cli.evaluate import parse_symmetry
     from rbot.errors import InputError
 
-    assert parse_symmetry(["mug=z@-0.02465,0,0", "bottle=0,0,2"]) == {
-        "mug": ((0.0, 0.0, 1.0), (-0.02465, 0.0, 0.0)), "bottle": ((0.0, 0.0, 2.0), (0.0, 0.0, 0.0))}
-    for bad in ("mug", "mug=z@1,2", "mug=z@a,b,c", "mug=0,0,0", "mug=z@nan,0,0"):
+    assert parse_symmetry(["mug=z@-0.02465,0,0", "bottle=0,0,2", "schauma=z:2", "cup=y@0,0.01,0:4"]) == {
+        "mug": ((0.0, 0.0, 1.0), (-0.02465, 0.0, 0.0), 0), "bottle": ((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), 0),
+        "schauma": ((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), 2), "cup": ((0.0, 1.0, 0.0), (0.0, 0.01, 0.0), 4)}
+    for bad in ("mug", "mug=z@1,2", "mug=z@a,b,c", "mug=0,0,0", "mug=z@nan,0,0", "mug=z:1", "mug=z:-2", "mug=z:two"):
         with pytest.raises(InputError, match="symmetry"):
             parse_symmetry([bad])
 

@@ -64,25 +64,37 @@ def symmetric_rotation_error_deg(R_est: np.ndarray, R_gt: np.ndarray, axis: np.n
     return float(np.degrees(np.arccos(c)))
 
 
-def symmetric_pose_errors(T_est: np.ndarray, T_gt: np.ndarray, axis, point=None) -> tuple:
-    """(translation error m, rotation error deg) against the nearest pose that a continuous symmetry
-    of the body makes equal to the truth: T_gt S, S a rotation about the body-frame line through
-    `point` (m, default the origin) along `axis`. The rotation error is the angle between the axis
-    as the two poses place it (symmetric_rotation_error_deg); the translation error is taken to
-    the truth turned about that line by the angle that best matches T_est, which moves the origin
-    when the line misses it (a mug whose origin is the middle of its box, handle included, turned
-    about its cylinder's axis)."""
+def symmetric_pose_errors(T_est: np.ndarray, T_gt: np.ndarray, axis, point=None, order: int = 0) -> tuple:
+    """(translation error m, rotation error deg) against the nearest pose that a symmetry of the
+    body makes equal to the truth: T_gt S, S a rotation about the body-frame line through `point`
+    (m, default the origin) along `axis`; any angle when `order` is 0 (a body of revolution),
+    else the multiples of 360 / order deg (a shampoo bottle whose flat section repeats every 180
+    deg: order 2). The continuous case: the rotation error is the angle between the axis as the
+    two poses place it (symmetric_rotation_error_deg), the translation error is taken to the truth
+    turned about that line by the angle that best matches T_est, which moves the origin when the
+    line misses it (a mug whose origin is the middle of its box, handle included). The discrete
+    case: the errors to the turned truth of smallest rotation error."""
     a = np.asarray(axis, dtype=np.float64)
     a = a / np.linalg.norm(a)
     c = np.zeros(3) if point is None else np.asarray(point, dtype=np.float64)
     R_gt, R_est = np.asarray(T_gt)[:3, :3], np.asarray(T_est)[:3, :3]
-    M = R_gt.T @ R_est
     K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+    def turned_translation(theta):
+        S = np.eye(3) + np.sin(theta) * K + (1.0 - np.cos(theta)) * (K @ K)
+        return S, np.asarray(T_gt)[:3, 3] + R_gt @ (c - S @ c)
+
+    if order:
+        best = None
+        for k in range(int(order)):
+            S, t_sym = turned_translation(2.0 * np.pi * k / int(order))
+            e = (rotation_error_deg(R_est, R_gt @ S), translation_error_m(np.asarray(T_est)[:3, 3], t_sym))
+            best = e if best is None or e[0] < best[0] else best
+        return best[1], best[0]
+    M = R_gt.T @ R_est
     # trace(S(theta)^T M) = const + A sin(theta) - B cos(theta) for S = I + sin K + (1 - cos) K^2
     A, B = float(np.sum(K * M)), float(np.sum((K @ K) * M))
-    theta = np.arctan2(A, -B)
-    S = np.eye(3) + np.sin(theta) * K + (1.0 - np.cos(theta)) * (K @ K)
-    t_sym = np.asarray(T_gt)[:3, 3] + R_gt @ (c - S @ c)
+    _, t_sym = turned_translation(np.arctan2(A, -B))
     e_t = translation_error_m(np.asarray(T_est)[:3, 3], t_sym)
     return e_t, symmetric_rotation_error_deg(R_est, R_gt, a)
 
@@ -129,16 +141,18 @@ class Scorer:
 
     vertices (N, 3) body frame, metres (subsampled to at most max_vertices for ADD / ADD-S);
     faces (F, 3); diameter (m); symmetry_axis: body-frame axis (3,) or None; symmetry_point: a
-    body-frame point (m) on that axis (default the origin; symmetric_pose_errors)."""
+    body-frame point (m) on that axis (default the origin); symmetry_order: 0 for any angle about
+    it, N for multiples of 360 / N deg (symmetric_pose_errors)."""
 
     def __init__(self, vertices, faces, diameter: float, symmetry_axis=None, max_vertices: int = 2000,
-                 symmetry_point=None):
+                 symmetry_point=None, symmetry_order: int = 0):
         import trimesh
 
         v = np.asarray(vertices, dtype=np.float64)
         self.diameter = float(diameter)
         self.symmetry_axis = None if symmetry_axis is None else np.asarray(symmetry_axis, dtype=np.float64)
         self.symmetry_point = None if symmetry_point is None else np.asarray(symmetry_point, dtype=np.float64)
+        self.symmetry_order = int(symmetry_order)
         step = max(1, len(v) // max_vertices)
         self.points = v[::step]
         self._ray = trimesh.Trimesh(v, np.asarray(faces), process=False).ray
@@ -148,7 +162,8 @@ class Scorer:
                "adds_ok": adds_error(T_est, T_gt, self.points) <= 0.1 * self.diameter,
                "iou": silhouette_iou(self._ray, T_est, T_gt, self.points, intrinsics)}
         if self.symmetry_axis is not None:
-            e_st, e_s = symmetric_pose_errors(T_est, T_gt, self.symmetry_axis, self.symmetry_point)
+            e_st, e_s = symmetric_pose_errors(T_est, T_gt, self.symmetry_axis, self.symmetry_point,
+                                                self.symmetry_order)
             out["rotation_error_sym_deg"] = e_s
             out["translation_error_sym_m"] = e_st
             out["success_sym"] = e_st <= 0.05 and e_s <= 5.0

@@ -81,9 +81,10 @@ def add_parser(sub):
                    help="also write an overlay strip (8 frames with the estimated contour) per run")
     p.add_argument("--no-resets", action="store_true",
                    help="the user's protocol: no ground-truth resets after frame 0 (counts losses and recoveries)")
-    p.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS",
+    p.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS[@X,Y,Z][:N]",
                    help="body-frame symmetry axis of an object (x, y, z or three numbers, then optionally @X,Y,Z: a "
-                        "point on it in metres, default the origin; e.g. mug=z@-0.02465,0,0): adds the "
+                        "point on it in metres, default the origin, and :N for a symmetry of order N, every 360 / N "
+                        "deg, default any angle; e.g. mug=z@-0.02465,0,0, schauma=z:2): adds the "
                         "symmetry-aware success beside the RBOT rule (repeatable)")
     p.add_argument("--no-scores", action="store_true",
                    help="skip ADD / ADD-S, symmetry-aware success and silhouette IoU (loss detection) per frame")
@@ -121,25 +122,31 @@ def parse_settings(items) -> dict:
 
 
 def parse_symmetry(items) -> dict:
-    """{'mug': ((0, 0, 1), (-0.02465, 0, 0))} from ["mug=z@-0.02465,0,0"]: per object the body-frame
-    symmetry axis (x, y, z or 'ax,ay,az') and a point on it in metres (after '@'; default the
-    origin), for rbot.bench.metrics.symmetric_pose_errors."""
+    """{'mug': ((0, 0, 1), (-0.02465, 0, 0), 0)} from ["mug=z@-0.02465,0,0"]: per object the
+    body-frame symmetry axis (x, y, z or 'ax,ay,az'), a point on it in metres (after '@'; default
+    the origin) and the order of the symmetry (after ':'; default 0: any angle about the axis; N:
+    multiples of 360 / N deg, e.g. schauma=z:2), for rbot.bench.metrics.symmetric_pose_errors."""
     from ..errors import InputError
 
     out = {}
     for item in items:
         name, sep, spec = item.partition("=")
+        spec, colon, order = spec.partition(":")
         axis, at, point = spec.partition("@")
         axes = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
         try:
             a = axes[axis.strip().lower()] if axis.strip().lower() in axes else tuple(float(v) for v in axis.split(","))
             c = tuple(float(v) for v in point.split(",")) if at else (0.0, 0.0, 0.0)
+            n = int(order) if colon else 0
         except ValueError:
             a = c = ()
-        if not sep or not name or len(a) != 3 or not any(a) or len(c) != 3 or not all(map(math.isfinite, a + c)):
-            raise InputError(f"--symmetry {item!r}: expected OBJECT=AXIS[@X,Y,Z] with AXIS x, y, z or three numbers "
-                             "and a point on the axis in body-frame metres (e.g. mug=z@-0.02465,0,0)")
-        out[name] = (a, c)
+            n = -1
+        if (not sep or not name or len(a) != 3 or not any(a) or len(c) != 3 or not all(map(math.isfinite, a + c))
+                or n < 0 or n == 1):
+            raise InputError(f"--symmetry {item!r}: expected OBJECT=AXIS[@X,Y,Z][:N] with AXIS x, y, z or three "
+                             "numbers, a point on the axis in body-frame metres and N >= 2 for a symmetry of "
+                             "order N (every 360 / N deg; none: any angle), e.g. mug=z@-0.02465,0,0 or schauma=z:2")
+        out[name] = (a, c, n)
     return out
 
 
@@ -154,9 +161,11 @@ class ScorerFactory:
         from ..body import Body
 
         b = Body.from_file(ds.mesh_path(obj), self.mesh_unit if self.mesh_unit is not None else ds.mesh_unit, name=obj)
-        sym = self.symmetry.get(obj)  # an axis (3,), or (axis, point on it) as parse_symmetry gives
-        axis, point = (None, None) if sym is None else (sym, None) if len(sym) == 3 else sym
-        return Scorer(b.vertices, b.faces, b.diameter, axis, symmetry_point=point)
+        sym = self.symmetry.get(obj)  # an axis (3,), or (axis, point on it[, order]) as parse_symmetry gives
+        if sym is None or not hasattr(sym[0], "__len__"):  # a bare axis
+            sym = (sym, None, 0)
+        axis, point, order = (tuple(sym) + (0,))[:3]
+        return Scorer(b.vertices, b.faces, b.diameter, axis, symmetry_point=point, symmetry_order=order)
 
 
 def make_scorer_factory(mesh_unit=None, symmetry=None):

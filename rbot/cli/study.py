@@ -22,7 +22,7 @@ def add_parser(sub):
     p.add_argument("--frame-step", type=int, default=1)
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--mesh-unit", default=None, help="unit of the datasets' meshes (default: millimetres)")
-    p.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS",
+    p.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS[@X,Y,Z][:N]",
                    help="adds the symmetry-aware success for that object (repeatable)")
     p.add_argument("--out", default=None, help="study folder (default FIRST_ROOT/study); an existing study there "
                                                 "with the same arguments is resumed")
