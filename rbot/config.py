@@ -50,10 +50,11 @@ class TrackerConfig:
     restart_threshold: with motion_prediction, a frame less confident than this is tracked a second
         time from the pose given (no prediction), and the more confident of the two kept: a velocity
         taken from one bad frame is not extrapolated into the next (rbot.recovery.restart); 0: off.
-    restart_min_px: a restart is tried only when the prediction moved the body's image by at least
-        this much (rbot.motion.image_motion_px); 0 (default): always. 5 px saves most restarts on
-        noisy frames, but a slow drift comes with a small wrong velocity: on 1000 frames without
-        resets it lost 8 points (docs/results.md).
+    restart_drop: also restart a frame whose confidence fell by more than this from the previous
+        frame's (rbot.recovery.doubtful); 0: off.
+    restart_min_px: restart only when the prediction moved the body's image by at least this much
+        (rbot.motion.image_motion_px); 0 (default): always. 5 px lost 8 points on 1000 frames
+        without resets: a slow drift comes with a small wrong velocity (docs/results.md).
     fast_motion_px: with motion_prediction, a frame whose predicted motion moves the body's image by
         at least this many pixels (the projected origin's shift plus the rotation angle x the body's
         radius, in px at its depth) is tracked with fast_motion_scales and fast_motion_iterations:
@@ -101,6 +102,7 @@ class TrackerConfig:
     correction_frames: int = 0
     doubt_threshold: float = 0.0
     restart_threshold: float = 0.0
+    restart_drop: float = 0.0
     restart_min_px: float = 0.0
     fast_motion_px: float = 0.0
     prior_rotation: float = 0.0
@@ -164,9 +166,8 @@ class TrackerConfig:
              "recovery_max_hypotheses must be an integer >= 1")
         need(0.0 <= self.global_min_confidence <= 1.0, "global_min_confidence must be in [0, 1]")
         need(0 <= self.correction_frames <= 1000, "correction_frames must be in 0..1000")
-        need(0.0 <= self.doubt_threshold <= 1.0, f"doubt_threshold must be in [0, 1] (0: off), got {self.doubt_threshold}")
-        need(0.0 <= self.restart_threshold <= 1.0,
-             f"restart_threshold must be in [0, 1] (0: off), got {self.restart_threshold}")
+        for name in ("doubt_threshold", "restart_threshold", "restart_drop"):
+            need(0.0 <= getattr(self, name) <= 1.0, f"{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
         need(self.restart_min_px >= 0, f"restart_min_px must be >= 0 px, got {self.restart_min_px}")
         need(self.prior_rotation >= 0 and self.prior_translation >= 0,
              "prior_rotation and prior_translation must be >= 0 (0: no pose prior)")

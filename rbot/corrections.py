@@ -35,7 +35,8 @@ TRUSTED_M, TRUSTED_DEG = 0.01, 5.0  # a confident track this close to a correcti
 VERIFY_MARGIN = 0.05  # a disagreeing correction is applied if re-tracking from it scores at least this close
 CATCH_UP_LINES = 32  # lines and iterations per frame when re-tracking kept frames
 CATCH_UP_ITERATIONS = 3
-CATCH_UP_FINAL_LINES = 100  # the current frame: all iterations with these lines (the next track() refines)
+CATCH_UP_FINAL_LINES = 100  # the current frame: these lines and iterations (the next track() refines)
+CATCH_UP_FINAL_ITERATIONS = 7
 
 
 class PoseHistory:
@@ -90,6 +91,16 @@ class PoseHistory:
     def replace(self, poses: dict) -> None:
         """Set the poses of the frames in `poses` (index -> T), keeping their confidences."""
         self.frames = deque(((i, poses.get(i, T), c) for i, T, c in self.frames), maxlen=self.frames.maxlen)
+
+
+def history_for(method) -> PoseHistory:
+    """The PoseHistory of a tracker with this Method: its config.correction_frames frames kept, and
+    the catch-up methods made now, not in the first correction (0.2-0.6 ms there)."""
+    history = PoseHistory(frames_kept=method.config.correction_frames)
+    if history.images is not None:
+        for n in (CATCH_UP_LINES, CATCH_UP_FINAL_LINES):
+            method.with_lines(n)
+    return history
 
 
 @dataclass
@@ -181,10 +192,10 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
     T_prev, T = None, T_c
     for j, frame in enumerate(frames, k + 1):
         start = T if T_prev is None else T @ invert(T_prev) @ T  # constant velocity of the re-tracked poses
-        last = j == k + len(frames)  # the current frame: all iterations, CATCH_UP_FINAL_LINES lines
+        last = j == k + len(frames)  # the current frame: the CATCH_UP_FINAL_ ones
         T_new = tracker.backend.iterations(final_method if last else light, tracker.histograms, frame, start,
-                                           range(cfg.n_corr_iterations if last else
-                                                 min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
+                                           range(min(CATCH_UP_FINAL_ITERATIONS if last else CATCH_UP_ITERATIONS,
+                                                     cfg.n_corr_iterations)),
                                            tracker.occlusion, tracker.timers, True)[0]
         T_prev, T = T, T_new
         poses[j] = T

@@ -68,6 +68,17 @@ def _around(tracker, frame, T_given, result, T_final, T_centre, need: float):
     return r, p
 
 
+def doubtful(tracker, confidence: float) -> bool:
+    """Whether a predicted frame ending at `confidence` is tracked again from the given pose:
+    below config.restart_threshold, or more than config.restart_drop below the previous frame's
+    confidence (the last one the tracker's history holds)."""
+    cfg = tracker.config
+    if confidence < cfg.restart_threshold:
+        return True
+    frames = tracker.history.frames
+    return cfg.restart_drop > 0 and bool(frames) and confidence < frames[-1][2] - cfg.restart_drop
+
+
 def restart(tracker, frame, T_given, T_start, result, T_final):
     """(result, pose): the frame tracked again from T_given itself (the previous frame's pose, no
     prediction) with the normal method; taken if it is more confident than the one from the

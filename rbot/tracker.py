@@ -16,13 +16,13 @@ import numpy as np
 from .backends import make_backend, numba_available  # noqa: F401  (numba_available: public helper)
 from .camera import Intrinsics
 from .config import PRESETS, TrackerConfig  # noqa: F401  (PRESETS re-exported)
-from .corrections import PoseHistory
+from .corrections import history_for
 from .errors import InputError
 from .geometry import check_pose, polar_step
 from .histograms import ColorHistograms
 from .method import Method, StageTimers
 from .motion import ConstantVelocity
-from .recovery import Recovery, restart
+from .recovery import Recovery, doubtful, restart
 
 
 @dataclass
@@ -104,7 +104,7 @@ class Tracker:
         self.timers = StageTimers()  # tracker.profile = True fills TrackResult.timings_ms (benchmarks)
         self.occlusion = None  # callable(center (M, 2), Xc (M, 3)) -> keep mask, set by MultiTracker
         self._last_good = None
-        self.history = PoseHistory(frames_kept=config.correction_frames)  # for late corrections (correct())
+        self.history = history_for(self.method)  # for late corrections (correct())
         self._separability_ref = None  # the colour model's separability when it was initialised
         self._undistort = None
         if intrinsics.has_distortion:
@@ -143,7 +143,7 @@ class Tracker:
         method = self.method.for_frame(T_given, start)                         # a wider basin for fast motion
         T, n = self.iterate(frame, start, range(method.config.n_corr_iterations), method=method)  # iterations
         result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
-        if predict and result.confidence < cfg.restart_threshold:              # doubtful: from the given pose too
+        if predict and doubtful(self, result.confidence):                     # doubtful: from the given pose too
             result, T_final = restart(self, frame, T_given, start, result, T_final)
         if cfg.recovery and self._last_good is not None and (result.lost or result.confidence < cfg.doubt_threshold):
             t0 = self.timers.tic()

@@ -64,6 +64,8 @@ CONFIGS = {
     "defaults, restart below 0.85, predicted 5 px or more": dict(TRACK_DEFAULTS, restart_threshold=0.85,
                                                                  restart_min_px=5.0),
     "defaults, restart below 0.9": dict(TRACK_DEFAULTS, restart_threshold=0.9),
+    "defaults, restart also on a drop of 0.03": dict(TRACK_DEFAULTS, restart_drop=0.03),
+    "defaults, restart also on a drop of 0.06": dict(TRACK_DEFAULTS, restart_drop=0.06),
 }
 
 
@@ -72,7 +74,7 @@ def main():
     ap.add_argument("root")
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
     ap.add_argument("--frame-step", type=int, default=1)
-    ap.add_argument("--symmetry", action="append", default=None, help="OBJECT=AXIS[@X,Y,Z] (repeatable; default mug=z@-0.02465,0,0: the bundled mug's cylinder axis)")
+    ap.add_argument("--symmetry", action="append", default=None, help="OBJECT=AXIS[@X,Y,Z][:N] (repeatable; default mug=z@-0.02465,0,0: the bundled mug's cylinder axis)")
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS))
     ap.add_argument("--out", default=None)
     args = ap.parse_args()

@@ -323,3 +323,32 @@ def test_restart_tracks_a_doubtful_frame_again_from_the_given_pose(scene):
         TrackerConfig(restart_threshold=-0.1)
     with pytest.raises(Exception, match="restart_min_px"):
         TrackerConfig(restart_min_px=-1.0)
+
+
+def test_restart_on_a_confidence_drop(scene):
+    """restart_drop: the frame of the 60 deg velocity above, with no restart_threshold, is tracked
+    again because its confidence fell by more than restart_drop from the previous frame's (1 at
+    the reset), and comes back; after a frame as doubtful as this one it is not, and stays off."""
+    from rbot.geometry import exp_so3
+    from rbot.recovery import doubtful
+
+    body, t, T, frame = scene
+    z = T[:3, 3] / np.linalg.norm(T[:3, 3])
+    roll = T.copy()
+    roll[:3, :3] = exp_so3(z * np.radians(60.0)) @ T[:3, :3]
+    out = {}
+    for drop, previous in ((0.0, 1.0), (0.05, 1.0), (0.05, 0.0)):
+        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, restart_drop=drop))
+        tr.reset(frame, T)
+        tr.history.record(T, previous, same_frame=True)  # the confidence of the frame before
+        tr.motion.update(T)
+        tr.motion.update(roll)
+        out[drop, previous] = tr.track(frame, T)
+    off = out[0.0, 1.0]
+    assert pose_errors(off.T_camera_body, T)[1] > 10.0 and off.confidence < 0.95
+    e_t, e_r = pose_errors(out[0.05, 1.0].T_camera_body, T)
+    assert e_t < 0.01 and e_r < 1.0, (e_t, e_r)
+    assert np.array_equal(out[0.05, 0.0].T_camera_body, off.T_camera_body)
+    assert doubtful(tr, 0.99) is False and doubtful(tr, off.confidence - 0.06) is True
+    with pytest.raises(Exception, match="restart_drop"):
+        TrackerConfig(restart_drop=1.5)
