@@ -42,16 +42,18 @@ class TrackerConfig:
         camera still cancels, but a model that a wrong pose has contaminated no longer hides the loss.
     global_search: with recovery, when the local search has failed, search the whole image: regions
         whose colours the colour model calls foreground, and pose hypotheses there (rbot.recovery.GlobalSearch).
-    global_min_confidence: the confidence a global-search candidate needs to be tried on the next
-        frame (found when that frame is not lost).
-    doubt_threshold: with recovery, a frame that is not lost but less confident than this gets a
-        second opinion: the recovery hypotheses around its own pose, one taken if it scores 0.05
-        higher (rbot.recovery.LocalSearch.second_opinion); 0 turns it off.
+    global_min_confidence: what a global-search candidate needs to be tried on the next frame.
+    doubt_threshold: with recovery, a frame not lost but less confident than this gets the recovery
+        hypotheses around its own pose, one taken if 0.05 higher (LocalSearch.second_opinion); 0: off.
     restart_threshold: with motion_prediction, a frame less confident than this is tracked a second
         time from the pose given (no prediction), and the more confident of the two kept: a velocity
         taken from one bad frame is not extrapolated into the next (rbot.recovery.restart); 0: off.
     restart_drop: also restart a frame whose confidence fell by more than this from the previous
         frame's (rbot.recovery.doubtful); 0: off.
+    search_every / search_below: with motion_prediction, on every search_every-th frame (0: never)
+        that ends less confident than search_below, the rotations of a coarse view-sphere grid are
+        tried at the tracked position and one taken if it scores 0.05 higher (rbot.recovery.search_here):
+        a confident track stuck in a flipped pose (the L-bracket 100-170 deg off at 0.8) finds the truth.
     restart_min_px: restart only when the prediction moved the body's image by at least this much
         (rbot.motion.image_motion_px); 0 (default): always. 5 px lost 8 points on 1000 frames
         without resets: a slow drift comes with a small wrong velocity (docs/results.md).
@@ -104,6 +106,8 @@ class TrackerConfig:
     restart_threshold: float = 0.0
     restart_drop: float = 0.0
     restart_min_px: float = 0.0
+    search_every: int = 0
+    search_below: float = 0.9
     fast_motion_px: float = 0.0
     prior_rotation: float = 0.0
     prior_translation: float = 0.0
@@ -166,7 +170,8 @@ class TrackerConfig:
              "recovery_max_hypotheses must be an integer >= 1")
         need(0.0 <= self.global_min_confidence <= 1.0, "global_min_confidence must be in [0, 1]")
         need(0 <= self.correction_frames <= 1000, "correction_frames must be in 0..1000")
-        for name in ("doubt_threshold", "restart_threshold", "restart_drop"):
+        need(self.search_every >= 0, f"search_every must be >= 0 frames (0: off), got {self.search_every}")
+        for name in ("doubt_threshold", "restart_threshold", "restart_drop", "search_below"):
             need(0.0 <= getattr(self, name) <= 1.0, f"{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
         need(self.restart_min_px >= 0, f"restart_min_px must be >= 0 px, got {self.restart_min_px}")
         need(self.prior_rotation >= 0 and self.prior_translation >= 0,
@@ -203,12 +208,12 @@ class TrackerConfig:
     @classmethod
     def icg(cls, **overrides) -> "TrackerConfig":
         """ICG/M3T's region modality: per-iteration standard deviations 15, 5, 3.5, 1.5 px."""
-        base = dict(scales=(6, 4, 2, 1), standard_deviations=(15.0, 5.0, 3.5, 1.5), n_bins=16,
-                    function_amplitude=0.43, function_slope=0.5, min_continuous_distance=3.0,
-                    unconsidered_line_length=0.5, considered_line_length=20.0, n_corr_iterations=5,
-                    tikhonov_rotation=1000.0, tikhonov_translation=30000.0)
-        base.update(overrides)
-        return cls(**base)
+        return cls(**{**_ICG, **overrides})
+
+
+_ICG = dict(scales=(6, 4, 2, 1), standard_deviations=(15.0, 5.0, 3.5, 1.5), n_bins=16, function_amplitude=0.43,
+            function_slope=0.5, min_continuous_distance=3.0, unconsidered_line_length=0.5, considered_line_length=20.0,
+            n_corr_iterations=5, tikhonov_rotation=1000.0, tikhonov_translation=30000.0)
 
 
 PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}

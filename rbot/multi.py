@@ -17,7 +17,7 @@ from .config import TrackerConfig
 from .errors import InputError
 from .geometry import check_pose
 from .occlusion import OcclusionMap, front_faces_suffice, grid_shape
-from .recovery import doubtful, restart
+from .recovery import look_again
 from .tracker import Tracker, TrackResult
 
 
@@ -190,8 +190,8 @@ class MultiTracker:
             method = tr.method.for_frame(T0[k], start[k])
             T, n = tr.iterate(frame, start[k], range(method.config.n_corr_iterations), method=method)
             results[k], T_final = tr.evaluate(frame, T0[k], T, n)
-            if start[k] is not T0[k] and doubtful(tr, results[k].confidence):  # as Tracker does
-                results[k], T_final = restart(tr, frame, T0[k], start[k], results[k], T_final)
+            if start[k] is not T0[k]:  # as Tracker does
+                results[k], T_final = look_again(tr, frame, T0[k], start[k], results[k], T_final)
             if T_final is not None:
                 tr.update_colour_model(frame, T_final)
 

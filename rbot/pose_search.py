@@ -145,6 +145,14 @@ class PoseSearch:
         self.refine = refine
         self.depth_scales = tuple(depth_scales)
 
+    @staticmethod
+    def grid(n_divides: int = 1, n_inplane: int = 8) -> np.ndarray:
+        """(K, 4, 4) poses with the rotations of that grid and no translation (a copy)."""
+        R = rotations(n_divides, n_inplane)
+        Ts = np.zeros((len(R), 4, 4))
+        Ts[:, :3, :3], Ts[:, 3, 3] = R, 1.0
+        return Ts
+
     def hypotheses(self, box, depth_hint=None, depth=None, first=None) -> np.ndarray:
         """Poses of the rotation grid in `box` (hypotheses_in_box); first (K, 3, 3): rotations tried
         before the grid (a last good or a given rotation), at the depth that fills the box."""

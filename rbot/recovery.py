@@ -15,6 +15,7 @@ import numpy as np
 from .geometry import exp_so3
 
 DOUBT_MARGIN = 0.05  # how much more confident a second opinion must be than the doubtful pose
+SEARCH_REFINE = 16  # search_here: how many of the best-prescored rotations get the coarse iterations
 
 
 def local_hypotheses(T_good, config, intrinsics) -> list:
@@ -77,6 +78,40 @@ def doubtful(tracker, confidence: float) -> bool:
         return True
     frames = tracker.history.frames
     return cfg.restart_drop > 0 and bool(frames) and confidence < frames[-1][2] - cfg.restart_drop
+
+
+def look_again(tracker, frame, T_given, T_start, result, T_final):
+    """(result, pose) of a predicted frame looked at again: tracked from the given pose too when
+    doubtful (restart), then, on the frames config.search_every picks, other rotations at its
+    position (search_here)."""
+    if doubtful(tracker, result.confidence):
+        result, T_final = restart(tracker, frame, T_given, T_start, result, T_final)
+    return search_here(tracker, frame, T_given, result, T_final)
+
+
+def search_here(tracker, frame, T_given, result, T_final):
+    """(result, pose): on every config.search_every-th frame (by the history's frame index) that
+    ends less confident than config.search_below (lost or not), the rotations of the box start's coarse grid
+    (42 view directions x 8 in-plane angles) at the tracked position, prescored cheaply, the best
+    refined (rbot.pose_search.PoseSearch); the best candidate replaces the pose if it scores
+    DOUBT_MARGIN higher, flagged recovered, and the velocity is dropped (a jump is not motion)."""
+    from .pose_search import PoseSearch
+
+    cfg = tracker.config
+    if (not cfg.search_every or T_final is None or result.confidence >= cfg.search_below
+            or (tracker.history.index + 1) % cfg.search_every):
+        return result, T_final
+    Ts = PoseSearch.grid()
+    Ts[:, :3, 3] = T_final[:3, 3]
+    found = PoseSearch(tracker, refine=SEARCH_REFINE).search(frame, None, Ts, n_candidates=2)
+    if not found or found[0].confidence < result.confidence + DOUBT_MARGIN:
+        return result, T_final
+    r, p = tracker.evaluate(frame, T_given, found[0].T_camera_body, result.n_iterations)
+    if p is None or r.lost:
+        return result, T_final
+    r.recovered = True
+    tracker.motion.reset()
+    return r, p
 
 
 def restart(tracker, frame, T_given, T_start, result, T_final):

@@ -22,7 +22,7 @@ from .geometry import check_pose, polar_step
 from .histograms import ColorHistograms
 from .method import Method, StageTimers
 from .motion import ConstantVelocity
-from .recovery import Recovery, doubtful, restart
+from .recovery import Recovery, look_again
 
 
 @dataclass
@@ -143,8 +143,8 @@ class Tracker:
         method = self.method.for_frame(T_given, start)                         # a wider basin for fast motion
         T, n = self.iterate(frame, start, range(method.config.n_corr_iterations), method=method)  # iterations
         result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
-        if predict and doubtful(self, result.confidence):                     # doubtful: from the given pose too
-            result, T_final = restart(self, frame, T_given, start, result, T_final)
+        if predict:                                                           # doubtful: from the given pose,
+            result, T_final = look_again(self, frame, T_given, start, result, T_final)  # other rotations
         if cfg.recovery and self._last_good is not None and (result.lost or result.confidence < cfg.doubt_threshold):
             t0 = self.timers.tic()
             result, T_final = self.recovery.search(self, frame, T_given, result, T_final)

@@ -66,6 +66,9 @@ CONFIGS = {
     "defaults, restart below 0.9": dict(TRACK_DEFAULTS, restart_threshold=0.9),
     "defaults, restart also on a drop of 0.03": dict(TRACK_DEFAULTS, restart_drop=0.03),
     "defaults, restart also on a drop of 0.06": dict(TRACK_DEFAULTS, restart_drop=0.06),
+    "defaults, search every 10 frames below 0.9": dict(TRACK_DEFAULTS, search_every=10, search_below=0.9),
+    "defaults, search every 5 frames below 0.9": dict(TRACK_DEFAULTS, search_every=5, search_below=0.9),
+    "defaults, search every 10 frames below 0.95": dict(TRACK_DEFAULTS, search_every=10, search_below=0.95),
 }
 
 

@@ -352,3 +352,31 @@ def test_restart_on_a_confidence_drop(scene):
     assert doubtful(tr, 0.99) is False and doubtful(tr, off.confidence - 0.06) is True
     with pytest.raises(Exception, match="restart_drop"):
         TrackerConfig(restart_drop=1.5)
+
+
+def test_search_here_finds_a_flipped_track_again(scene):
+    """search_every: a track that ends turned 120 deg out of the image plane (the flips seen on the
+    L-bracket and the house, confident enough not to be lost) is searched at its own position with
+    the box start's rotation grid and comes back to the truth, flagged recovered, its velocity
+    dropped; without the option it stays off; at the truth the search changes nothing."""
+    from rbot.geometry import exp_so3
+
+    body, t, T, frame = scene
+    flipped = T.copy()
+    flipped[:3, :3] = exp_so3(np.array([0.0, 1.0, 0.0]) * np.radians(120.0)) @ T[:3, :3]
+    out = {}
+    for every, start in ((0, flipped), (1, flipped), (0, T), (1, T)):
+        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, search_every=every, search_below=1.0))
+        tr.reset(frame, T)
+        out[every, start is T] = (tr.track(frame, start), tr)
+    off, _ = out[0, False]
+    assert pose_errors(off.T_camera_body, T)[1] > 20.0 and not off.recovered
+    found, tr = out[1, False]
+    e_t, e_r = pose_errors(found.T_camera_body, T)
+    assert e_t < 0.01 and e_r < 2.0 and found.recovered, (e_t, e_r)
+    assert np.array_equal(tr.motion.velocity, np.zeros(6))
+    assert np.array_equal(out[0, True][0].T_camera_body, out[1, True][0].T_camera_body)
+    with pytest.raises(Exception, match="search_every"):
+        TrackerConfig(search_every=-1)
+    with pytest.raises(Exception, match="search_below"):
+        TrackerConfig(search_below=2.0)
