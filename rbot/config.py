@@ -221,7 +221,8 @@ PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}
 #: What `rbot track` adds to a preset by default: the best combination measured on rbot's sequences
 #: (docs/results.md, ablation): constant-velocity prediction, recovery of lost frames, the
 #: confidence normalised by the separability the colour model had when it was initialised, 16
-#: histogram bins per channel, and the wide basin (fast_motion_scales, fast_motion_iterations) for
-#: frames whose predicted motion is 30 px or more.
+#: histogram bins per channel, the wide basin (fast_motion_scales, fast_motion_iterations) for
+#: frames whose predicted motion is 30 px or more, the restart of frames below 0.85 and, every 5th
+#: frame below 0.9, the search of other rotations at the tracked position.
 TRACK_DEFAULTS = dict(motion_prediction=True, recovery=True, normalised_confidence=True, n_bins=16,
-                      reference_separability=True, fast_motion_px=30.0, restart_threshold=0.85)
+                      reference_separability=True, fast_motion_px=30.0, restart_threshold=0.85, search_every=5)

@@ -91,14 +91,15 @@ def look_again(tracker, frame, T_given, T_start, result, T_final):
 
 def search_here(tracker, frame, T_given, result, T_final):
     """(result, pose): on every config.search_every-th frame (by the history's frame index) that
-    ends less confident than config.search_below (lost or not), the rotations of the box start's coarse grid
+    ends less confident than config.search_below (lost ones only without config.recovery, which
+    searches those itself), the rotations of the box start's coarse grid
     (42 view directions x 8 in-plane angles) at the tracked position, prescored cheaply, the best
     refined (rbot.pose_search.PoseSearch); the best candidate replaces the pose if it scores
     DOUBT_MARGIN higher, flagged recovered, and the velocity is dropped (a jump is not motion)."""
     from .pose_search import PoseSearch
 
     cfg = tracker.config
-    if (not cfg.search_every or T_final is None or result.confidence >= cfg.search_below
+    if (not cfg.search_every or T_final is None or result.confidence >= cfg.search_below or (result.lost and cfg.recovery)
             or (tracker.history.index + 1) % cfg.search_every):
         return result, T_final
     Ts = PoseSearch.grid()

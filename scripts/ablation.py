@@ -51,7 +51,8 @@ CONFIGS = {
     "defaults, wider basin (scales 9 7 5 2 1, 12 iterations) above 30 px": dict(
         PREVIOUS, fast_motion_px=30.0, fast_motion_scales=(9, 7, 5, 2, 1), fast_motion_iterations=12),
     "rbot track defaults": dict(TRACK_DEFAULTS),
-    "defaults without the restart (the fourth session's)": dict(TRACK_DEFAULTS, restart_threshold=0.0),
+    "defaults without the restart (the fourth session's)": dict(TRACK_DEFAULTS, restart_threshold=0.0, search_every=0),
+    "defaults without the search (the fifth session's)": dict(TRACK_DEFAULTS, search_every=0),
     "defaults, prior 500 / 50000": dict(TRACK_DEFAULTS, prior_rotation=500.0, prior_translation=50000.0),
     "defaults, prior 2000 / 200000": dict(TRACK_DEFAULTS, prior_rotation=2000.0, prior_translation=200000.0),
     "defaults, prior 4000 / 400000": dict(TRACK_DEFAULTS, prior_rotation=4000.0, prior_translation=400000.0),
