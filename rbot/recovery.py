@@ -16,6 +16,7 @@ from .geometry import exp_so3
 
 DOUBT_MARGIN = 0.05  # how much more confident a second opinion must be than the doubtful pose
 SEARCH_REFINE = 16  # search_here: how many of the best-prescored rotations get the coarse iterations
+SEARCH_MARGIN = DOUBT_MARGIN  # search_here: how much more confident a candidate must be than the frame's pose
 
 
 def local_hypotheses(T_good, config, intrinsics) -> list:
@@ -95,7 +96,7 @@ def search_here(tracker, frame, T_given, result, T_final):
     searches those itself), the rotations of the box start's coarse grid
     (42 view directions x 8 in-plane angles) at the tracked position, prescored cheaply, the best
     refined (rbot.pose_search.PoseSearch); the best candidate replaces the pose if it scores
-    DOUBT_MARGIN higher, flagged recovered, and the velocity is dropped (a jump is not motion)."""
+    SEARCH_MARGIN higher, flagged recovered, and the velocity is dropped (a jump is not motion)."""
     from .pose_search import PoseSearch
 
     cfg = tracker.config
@@ -105,7 +106,7 @@ def search_here(tracker, frame, T_given, result, T_final):
     Ts = PoseSearch.grid()
     Ts[:, :3, 3] = T_final[:3, 3]
     found = PoseSearch(tracker, refine=SEARCH_REFINE).search(frame, None, Ts, n_candidates=2)
-    if not found or found[0].confidence < result.confidence + DOUBT_MARGIN:
+    if not found or found[0].confidence < result.confidence + SEARCH_MARGIN:
         return result, T_final
     r, p = tracker.evaluate(frame, T_given, found[0].T_camera_body, result.n_iterations)
     if p is None or r.lost:

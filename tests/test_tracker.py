@@ -411,3 +411,27 @@ def test_multi_body_restarts_a_doubtful_body_as_a_tracker_does(templates_cache):
     assert np.array_equal(got[0].T_camera_body, alone.T_camera_body)
     e_t, e_r = pose_errors(got[0].T_camera_body, T1)
     assert e_t < 0.01 and e_r < 2.0 and got[0].confidence >= 0.85, (e_t, e_r)
+
+
+def test_multi_body_searches_a_flipped_body_as_a_tracker_does(templates_cache):
+    """search_every in MultiTracker: a body given 120 deg out of the image plane is searched at
+    its own position, exactly as a lone Tracker with the same configuration does, and ends on
+    the truth, flagged recovered; the other body is left as it was tracked."""
+    b1, t1 = templates_cache("drill")
+    b2, t2 = templates_cache("lbracket")
+    T1 = _pose([0.4, 2.2, 0.3], [-0.2, 0.0, 0.9])
+    T2 = _pose([1.0, 0.5, -0.3], [0.16, 0.02, 0.7])
+    img = render_over_photo([b1, b2], [T1, T2], seed=3)
+    cfg = TrackerConfig(motion_prediction=True, search_every=1, search_below=1.0)
+    flipped = T1.copy()
+    flipped[:3, :3] = exp_so3(np.array([0.0, 1.0, 0.0]) * np.radians(120.0)) @ T1[:3, :3]
+    mt = MultiTracker([b1, b2], [t1, t2], CAM, cfg)
+    mt.reset(img, [T1, T2])
+    single = Tracker(t1, CAM, cfg)
+    single.reset(img, T1)
+    got = mt.track(img, [flipped, T2])
+    alone = single.track(img, flipped)
+    assert np.array_equal(got[0].T_camera_body, alone.T_camera_body)
+    e_t, e_r = pose_errors(got[0].T_camera_body, T1)
+    assert e_t < 0.01 and e_r < 2.0 and got[0].recovered, (e_t, e_r)
+    assert pose_errors(got[1].T_camera_body, T2)[1] < 2.0
