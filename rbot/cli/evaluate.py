@@ -73,8 +73,9 @@ def add_parser(sub):
     p.add_argument("--prediction", action="store_true", help="constant-velocity motion prediction")
     p.add_argument("--recovery", action="store_true", help="search for the object again when lost")
     p.add_argument("--track-defaults", action="store_true",
-                   help="what rbot track uses by default: prediction, recovery, normalised confidence, 16 bins, "
-                        "the wide basin for fast frames")
+                   help="what rbot track uses by default (rbot.config.TRACK_DEFAULTS): prediction, recovery, "
+                        "normalised confidence, 16 bins, the wide basin for fast frames, the restart of doubtful "
+                        "frames and the search of other rotations every 5th doubtful frame")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="any TrackerConfig field, e.g. --set n_bins=16 --set normalised_confidence=true (repeatable)")
     p.add_argument("--strips", action="store_true",
