@@ -376,6 +376,15 @@ def test_search_here_finds_a_flipped_track_again(scene):
     assert e_t < 0.01 and e_r < 2.0 and found.recovered, (e_t, e_r)
     assert np.array_equal(tr.motion.velocity, np.zeros(6))
     assert np.array_equal(out[0, True][0].T_camera_body, out[1, True][0].T_camera_body)
+    # a lost frame is left to the recovery when it is on (its cost stays bounded)
+    from rbot.recovery import search_here
+
+    rec = Tracker(t, CAM, TrackerConfig(motion_prediction=True, recovery=True, search_every=1, search_below=1.0))
+    rec.reset(frame, T)
+    lost = tr.evaluate(frame, flipped, flipped, 0)
+    lost[0].lost = True
+    assert search_here(rec, frame, flipped, *lost) == lost
+    assert search_here(tr, frame, flipped, *lost)[0].recovered  # without recovery it searches
     with pytest.raises(Exception, match="search_every"):
         TrackerConfig(search_every=-1)
     with pytest.raises(Exception, match="search_below"):
