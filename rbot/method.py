@@ -104,7 +104,7 @@ class Projection:
 
 class StageTimers:
     """Milliseconds per stage of the current frame ('lines', 'optimisation', 'confidence',
-    'colour_model', 'recovery', 'occlusion'), collected only when enabled."""
+    'colour_model', 'recovery', 'search', 'occlusion'), collected only when enabled."""
 
     def __init__(self):
         self.enabled = False

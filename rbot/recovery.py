@@ -100,12 +100,14 @@ def search_here(tracker, frame, T_given, result, T_final):
     from .pose_search import PoseSearch
 
     cfg = tracker.config
-    if (not cfg.search_every or T_final is None or result.confidence >= cfg.search_below or (result.lost and cfg.recovery)
-            or (tracker.history.index + 1) % cfg.search_every):
+    if (not cfg.search_every or T_final is None or result.confidence >= cfg.search_below
+            or (result.lost and cfg.recovery) or (tracker.history.index + 1) % cfg.search_every):
         return result, T_final
+    t0 = tracker.timers.tic()
     Ts = PoseSearch.grid()
     Ts[:, :3, 3] = T_final[:3, 3]
     found = PoseSearch(tracker, refine=SEARCH_REFINE).search(frame, None, Ts, n_candidates=2)
+    tracker.timers.toc("search", t0)
     if not found or found[0].confidence < result.confidence + SEARCH_MARGIN:
         return result, T_final
     r, p = tracker.evaluate(frame, T_given, found[0].T_camera_body, result.n_iterations)
