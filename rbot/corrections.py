@@ -36,8 +36,7 @@ VERIFY_MARGIN = 0.05  # a disagreeing correction is applied if re-tracking from 
 CATCH_UP_LINES = 32  # lines and iterations per frame when re-tracking kept frames
 CATCH_UP_ITERATIONS = 3
 CATCH_UP_STEP = 1  # re-track every kept frame (2: every other one)
-CATCH_UP_FINAL_LINES = 100  # the current frame: these lines and iterations (the next track() refines)
-CATCH_UP_FINAL_ITERATIONS = 7
+CATCH_UP_FINAL_LINES = 100  # the current frame: all iterations with these lines (the next track() refines)
 
 
 class PoseHistory:
@@ -192,13 +191,13 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
     poses = {k: T_c}
     T_prev, T = None, T_c
     for j, frame in enumerate(frames, k + 1):
-        last = j == k + len(frames)  # the current frame: the CATCH_UP_FINAL_ ones
+        last = j == k + len(frames)  # the current frame: all iterations, CATCH_UP_FINAL_LINES lines
         if not last and (k + len(frames) - j) % CATCH_UP_STEP:
             continue  # every CATCH_UP_STEP-th kept frame, counted back from the current one
         start = T if T_prev is None else T @ invert(T_prev) @ T  # constant velocity of the re-tracked poses
         T_new = tracker.backend.iterations(final_method if last else light, tracker.histograms, frame, start,
-                                           range(min(CATCH_UP_FINAL_ITERATIONS if last else CATCH_UP_ITERATIONS,
-                                                     cfg.n_corr_iterations)),
+                                           range(cfg.n_corr_iterations if last else
+                                                 min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
                                            tracker.occlusion, tracker.timers, True)[0]
         T_prev, T = T, T_new
         poses[j] = T
