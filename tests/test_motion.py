@@ -383,7 +383,8 @@ def test_search_here_finds_a_flipped_track_again(scene):
     rec.reset(frame, T)
     lost = tr.evaluate(frame, flipped, flipped, 0)
     lost[0].lost = True
-    assert search_here(rec, frame, flipped, *lost) == lost
+    kept = search_here(rec, frame, flipped, *lost)
+    assert kept[0] is lost[0] and kept[1] is lost[1]
     assert search_here(tr, frame, flipped, *lost)[0].recovered  # without recovery it searches
     with pytest.raises(Exception, match="search_every"):
         TrackerConfig(search_every=-1)
