@@ -54,9 +54,10 @@ class TrackerConfig:
         that ends less confident than search_below, the rotations of a coarse view-sphere grid are
         tried at the tracked position and one taken if it scores 0.05 higher (rbot.recovery.search_here):
         a confident track stuck in a flipped pose (the L-bracket 100-170 deg off at 0.8) finds the truth.
+    search_twins: with search_every, the best candidate's silhouette twins (rbot.twins: a mug upside down)
+        scoring within 0.02 of it count as as good and the one nearest the track wins; False: the best.
     restart_min_px: restart only when the prediction moved the body's image by at least this much
-        (rbot.motion.image_motion_px); 0 (default): always. 5 px lost 8 points on 1000 frames
-        without resets: a slow drift comes with a small wrong velocity (docs/results.md).
+        (rbot.motion.image_motion_px); 0 (default): always (5 px lost 8 points: docs/results.md).
     fast_motion_px: with motion_prediction, a frame whose predicted motion moves the body's image by
         at least this many pixels (the projected origin's shift plus the rotation angle x the body's
         radius, in px at its depth) is tracked with fast_motion_scales and fast_motion_iterations:
@@ -108,6 +109,7 @@ class TrackerConfig:
     restart_min_px: float = 0.0
     search_every: int = 0
     search_below: float = 0.9
+    search_twins: bool = True
     fast_motion_px: float = 0.0
     prior_rotation: float = 0.0
     prior_translation: float = 0.0
@@ -166,16 +168,14 @@ class TrackerConfig:
         need(0.0 <= self.lost_threshold <= 1.0, "lost_threshold must be in [0, 1]")
         need(self.occlusion_dilation_px >= 0, "occlusion_dilation_px must be >= 0")
         need(0.0 <= self.prediction_gain <= 2.0, "prediction_gain must be in [0, 2]")
-        need(isinstance(self.recovery_max_hypotheses, (int, np.integer)) and self.recovery_max_hypotheses >= 1,
-             "recovery_max_hypotheses must be an integer >= 1")
+        need(self.recovery_max_hypotheses >= 1, "recovery_max_hypotheses must be an integer >= 1")
         need(0.0 <= self.global_min_confidence <= 1.0, "global_min_confidence must be in [0, 1]")
         need(0 <= self.correction_frames <= 1000, "correction_frames must be in 0..1000")
         need(self.search_every >= 0, f"search_every must be >= 0 frames (0: off), got {self.search_every}")
         for name in ("doubt_threshold", "restart_threshold", "restart_drop", "search_below"):
             need(0.0 <= getattr(self, name) <= 1.0, f"{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
         need(self.restart_min_px >= 0, f"restart_min_px must be >= 0 px, got {self.restart_min_px}")
-        need(self.prior_rotation >= 0 and self.prior_translation >= 0,
-             "prior_rotation and prior_translation must be >= 0 (0: no pose prior)")
+        need(min(self.prior_rotation, self.prior_translation) >= 0, "prior_rotation and prior_translation must be >= 0")
         need(self.fast_motion_px >= 0, f"fast_motion_px must be >= 0 px (0: off), got {self.fast_motion_px}")
         need(all(int(x) == x for x in self.fast_motion_scales) and len(self.fast_motion_scales) >= 1
              and all(1 <= s <= 64 for s in self.fast_motion_scales),

@@ -32,6 +32,10 @@ class Method:
         self.scales = np.asarray(config.scales, dtype=np.int64)
         self.sds = np.asarray(config.standard_deviations, dtype=np.float64)
         self._fewer = {}  # n -> this method on n lines (with_lines); "fast" -> fast_motion()
+        if config.search_every and config.search_twins:  # found now (5-50 ms, once per mesh), not in a tracked frame
+            from .twins import silhouette_twins
+
+            silhouette_twins(templates, intrinsics)
 
     def with_lines(self, n: int) -> "Method":
         """This method on its first min(n, n_lines) lines, min_valid_lines clipped to them: the

@@ -17,6 +17,9 @@ from .geometry import exp_so3
 DOUBT_MARGIN = 0.05  # how much more confident a second opinion must be than the doubtful pose
 SEARCH_REFINE = 16  # search_here: how many of the best-prescored rotations get the coarse iterations
 SEARCH_MARGIN = DOUBT_MARGIN  # search_here: how much more confident a candidate must be than the frame's pose
+SEARCH_FINISH = 2  # search_here: how many of the coarsely refined candidates get the fine iterations
+TWIN_TOLERANCE = 0.02  # search_here: twins of the best scoring this close to it count as as good
+TWIN_SAME_DEG = 10.0  # search_here: poses this close (and within a tenth of the diameter) are the same
 
 
 def local_hypotheses(T_good, config, intrinsics) -> list:
@@ -95,7 +98,8 @@ def search_here(tracker, frame, T_given, result, T_final):
     ends less confident than config.search_below (lost ones only without config.recovery, which
     searches those itself), the rotations of the box start's coarse grid
     (42 view directions x 8 in-plane angles) at the tracked position, prescored cheaply, the best
-    refined (rbot.pose_search.PoseSearch); the best candidate replaces the pose if it scores
+    refined (rbot.pose_search.PoseSearch); the best candidate (with config.search_twins, the one of
+    it and its silhouette twins nearest the track: nearest_twin_of) replaces the pose if it scores
     SEARCH_MARGIN higher, flagged recovered, and the velocity is dropped (a jump is not motion)."""
     from .pose_search import PoseSearch
 
@@ -106,16 +110,47 @@ def search_here(tracker, frame, T_given, result, T_final):
     t0 = tracker.timers.tic()
     Ts = PoseSearch.grid()
     Ts[:, :3, 3] = T_final[:3, 3]
-    found = PoseSearch(tracker, refine=SEARCH_REFINE).search(frame, None, Ts, n_candidates=2)
+    found = PoseSearch(tracker, refine=SEARCH_REFINE).search(frame, None, Ts, n_candidates=SEARCH_FINISH)
+    r, p = nearest_twin_of(tracker, frame, T_given, found, T_final, result.n_iterations) if found else (None, None)
     tracker.timers.toc("search", t0)
-    if not found or found[0].confidence < result.confidence + SEARCH_MARGIN:
-        return result, T_final
-    r, p = tracker.evaluate(frame, T_given, found[0].T_camera_body, result.n_iterations)
-    if p is None or r.lost:
+    if p is None or r.lost or r.confidence < result.confidence + SEARCH_MARGIN:
         return result, T_final
     r.recovered = True
     tracker.motion.reset()
     return r, p
+
+
+def nearest_twin_of(tracker, frame, T_given, found, T_ref, n_iterations: int):
+    """(result, pose) from the search's candidates `found` and their silhouette twins (rbot.twins,
+    scored on the frame): of the best-scoring pose and the poses that are it or a twin of it (to
+    TWIN_SAME_DEG and a tenth of the body's diameter) scoring within TWIN_TOLERANCE of it, the one
+    nearest T_ref's rotation. When the image cannot tell a pose from its twin (a mug upside down),
+    the one that keeps the track where it was. Without config.search_twins: the best candidate."""
+    from .geometry import rotation_angle
+    from .twins import silhouette_twins, turned
+
+    if not tracker.config.search_twins:
+        return tracker.evaluate(frame, T_given, found[0].T_camera_body, n_iterations)
+    twins = silhouette_twins(tracker.templates, tracker.intrinsics)
+    pool = []
+    for c in found:
+        pool.append((c.confidence, c.T_camera_body))
+        for S in twins:
+            r, p = tracker.evaluate(frame, T_given, turned(c.T_camera_body, S), 0)
+            if p is not None and not r.lost:
+                pool.append((r.confidence, p))
+    top, T_top = max(pool, key=lambda o: o[0])
+    alike = [T_top] + [turned(T_top, S) for S in twins]
+    reach_m = 0.1 * tracker.templates.diameter
+
+    def same(T):
+        return any(np.degrees(rotation_angle(A[:3, :3].T @ T[:3, :3])) <= TWIN_SAME_DEG
+                   and np.linalg.norm(A[:3, 3] - T[:3, 3]) <= reach_m for A in alike)
+
+    R_ref = T_ref[:3, :3]
+    _, T = max(((conf, T) for conf, T in pool if conf >= top - TWIN_TOLERANCE and same(T)),
+               key=lambda o: float(np.trace(R_ref.T @ o[1][:3, :3])))
+    return tracker.evaluate(frame, T_given, T, n_iterations)
 
 
 def restart(tracker, frame, T_given, T_start, result, T_final):

@@ -2,8 +2,9 @@
 
 Each mesh is a union of overlapping primitives (kept as separate components rather than a
 boolean union, which needs no extra dependency and exercises multi-component meshes), centred
-on its bounding-box middle as in RBOT, asymmetric so that all 6 degrees of freedom are
-observable, and coloured per part with vertex colours.  Run: python scripts/make_meshes.py
+on its bounding-box middle as in RBOT, meant to be asymmetric so that all 6 degrees of freedom
+are observable (the mug is not: upside down about the line through its handle its silhouette is
+the same, see meshes/README.md), and coloured per part with vertex colours.  Run: python scripts/make_meshes.py
 """
 from __future__ import annotations
 

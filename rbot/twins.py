@@ -1,0 +1,73 @@
+"""Silhouette twins: turns of a body that leave its silhouette as it is, found from its templates.
+
+A mug turned 180 deg about the line through its handle is upside down with the same outline from
+every side; a flat bottle turned half a turn about its axis too. A tracker of contours and colour
+histograms cannot tell a pose from its twin, so where it has to choose between them (a pose search
+that jumps) it takes the one nearest its track. Found here by projecting the template contour of
+a few dozen views at each pose T and at T S, for S the turns by 90, 120, 180, 240 and 270 deg about
+the body axes (symmetry axes of the bundled and RBOT bodies lie along their box axes, through the
+box middle, the body origin).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import exp_so3
+
+TWIN_MEDIAN, TWIN_MAX = 0.035, 0.05  # contour distance (share of the projected radius) over the views
+_CACHE: dict = {}
+
+
+def contour_distance(templates, intrinsics, T_a, T_b, n_points: int = 100) -> float:
+    """How far apart the silhouettes of two poses are: the mean distance (px) from each projected
+    template contour point of one pose to the nearest of the other's, both ways, over the body's
+    projected radius (half the template diameter at the depth of T_b). The bundled mug and the mug
+    upside down: 0.015 (median over its test trajectory); a turn of 3 deg: 0.019, of 5 deg: 0.025."""
+    from .method import Projection
+
+    a, b = (Projection(templates, T, n_points, intrinsics).center for T in (T_a, T_b))
+    d = np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=2))
+    radius_px = 0.5 * templates.diameter * intrinsics.fx / max(float(T_b[2, 3]), 1e-6)
+    return float(0.5 * (d.min(axis=1).mean() + d.min(axis=0).mean()) / radius_px)
+
+
+def candidate_turns() -> list:
+    """(3, 3) body-frame rotations tried as twins: 90-270 deg about the body x, y and z axes."""
+    out = []
+    for axis in np.eye(3):
+        for deg in (90.0, 120.0, 180.0, 240.0, 270.0):
+            out.append(exp_so3(axis * np.radians(deg)))
+    return out
+
+
+def silhouette_twins(templates, intrinsics, n_views: int = 42) -> list:
+    """(3, 3) body-frame rotations S with the silhouette of T S within TWIN_MEDIAN of T's at the
+    median and TWIN_MAX at most over `n_views` poses (the view directions of a coarse sphere, at 4
+    body diameters; a turn of 3 deg gives 0.024 / 0.044 there, the bundled mug upside down 0.027 /
+    0.043); cached per templates (by mesh hash and shape)."""
+    from .pose_search import PoseSearch
+
+    key = (templates.mesh_hash, templates.n_views, templates.n_points, float(templates.diameter))
+    if key in _CACHE:
+        return _CACHE[key]
+    Ts = PoseSearch.grid(n_inplane=1)[:n_views]
+    Ts[:, 2, 3] = 4.0 * templates.diameter
+    twins = []
+    for S in candidate_turns():
+        TS = [turned(T, S) for T in Ts]
+        d = []
+        for T, T2 in zip(Ts, TS):
+            d.append(contour_distance(templates, intrinsics, T2, T))
+            if d[-1] > TWIN_MAX:
+                break
+        if d[-1] <= TWIN_MAX and np.median(d) <= TWIN_MEDIAN:
+            twins.append(S)
+    _CACHE[key] = twins
+    return twins
+
+
+def turned(T, S) -> np.ndarray:
+    """The pose T with the body turned by the body-frame rotation S about its origin: T [S 0; 0 1]."""
+    out = np.array(T, dtype=np.float64)
+    out[:3, :3] = out[:3, :3] @ S
+    return out
