@@ -19,7 +19,6 @@ SEARCH_REFINE = 16  # search_here: how many of the best-prescored rotations get 
 SEARCH_MARGIN = DOUBT_MARGIN  # search_here: how much more confident a candidate must be than the frame's pose
 SEARCH_FINISH = 2  # search_here: how many of the coarsely refined candidates get the fine iterations
 TWIN_TOLERANCE = 0.02  # search_here: twins of the best scoring this close to it count as as good
-TWIN_SAME_DEG = 10.0  # search_here: poses this close (and within a tenth of the diameter) are the same
 
 
 def local_hypotheses(T_good, config, intrinsics) -> list:
@@ -122,12 +121,11 @@ def search_here(tracker, frame, T_given, result, T_final):
 
 def nearest_twin_of(tracker, frame, T_given, found, T_ref, n_iterations: int):
     """(result, pose) from the search's candidates `found` and their silhouette twins (rbot.twins,
-    scored on the frame): of the best-scoring pose and the poses that are it or a twin of it (to
-    TWIN_SAME_DEG and a tenth of the body's diameter) scoring within TWIN_TOLERANCE of it, the one
+    scored on the frame): of the best-scoring pose and the poses that are it or a twin of it
+    (rbot.twins.alike: to 10 deg and a tenth of the diameter) scoring within TWIN_TOLERANCE of it, the one
     nearest T_ref's rotation. When the image cannot tell a pose from its twin (a mug upside down),
     the one that keeps the track where it was. Without config.search_twins: the best candidate."""
-    from .geometry import rotation_angle
-    from .twins import silhouette_twins, turned
+    from .twins import alike, silhouette_twins, turned
 
     if not tracker.config.search_twins:
         return tracker.evaluate(frame, T_given, found[0].T_camera_body, n_iterations)
@@ -140,15 +138,9 @@ def nearest_twin_of(tracker, frame, T_given, found, T_ref, n_iterations: int):
             if p is not None and not r.lost:
                 pool.append((r.confidence, p))
     top, T_top = max(pool, key=lambda o: o[0])
-    alike = [T_top] + [turned(T_top, S) for S in twins]
-    reach_m = 0.1 * tracker.templates.diameter
-
-    def same(T):
-        return any(np.degrees(rotation_angle(A[:3, :3].T @ T[:3, :3])) <= TWIN_SAME_DEG
-                   and np.linalg.norm(A[:3, 3] - T[:3, 3]) <= reach_m for A in alike)
-
+    d = tracker.templates.diameter
     R_ref = T_ref[:3, :3]
-    _, T = max(((conf, T) for conf, T in pool if conf >= top - TWIN_TOLERANCE and same(T)),
+    _, T = max(((conf, T) for conf, T in pool if conf >= top - TWIN_TOLERANCE and alike(T_top, T, twins, d)),
                key=lambda o: float(np.trace(R_ref.T @ o[1][:3, :3])))
     return tracker.evaluate(frame, T_given, T, n_iterations)
 

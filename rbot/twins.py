@@ -15,6 +15,7 @@ import numpy as np
 from .geometry import exp_so3
 
 TWIN_MEDIAN, TWIN_MAX = 0.035, 0.05  # contour distance (share of the projected radius) over the views
+SAME_DEG, SAME_DIAMETERS = 10.0, 0.1  # alike(): poses this close in rotation and translation are one
 _CACHE: dict = {}
 
 
@@ -71,3 +72,14 @@ def turned(T, S) -> np.ndarray:
     out = np.array(T, dtype=np.float64)
     out[:3, :3] = out[:3, :3] @ S
     return out
+
+
+def alike(T_a, T_b, twins, diameter: float) -> bool:
+    """T_b is T_a or one of its twins T_a S, to SAME_DEG and SAME_DIAMETERS x `diameter` (m)."""
+    from .geometry import rotation_angle
+
+    reach = SAME_DIAMETERS * diameter
+    if np.linalg.norm(np.asarray(T_a)[:3, 3] - np.asarray(T_b)[:3, 3]) > reach:
+        return False
+    return any(np.degrees(rotation_angle(A[:3, :3].T @ np.asarray(T_b)[:3, :3])) <= SAME_DEG
+               for A in [np.asarray(T_a)] + [turned(T_a, S) for S in twins])

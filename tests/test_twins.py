@@ -124,3 +124,16 @@ def test_the_choice_counts_twins_of_any_candidate_and_nothing_else(templates_cac
     tr = _ScoredTracker(t, [(T, 0.806), (near_up, 0.817)], twins=False)
     _, p = nearest_twin_of(tr, None, T, [Candidate(up, 0.803, 200), Candidate(near, 0.795, 200)], track, 0)
     assert np.allclose(p, up) and len(tr.evaluated) == 1
+
+
+def test_alike_is_the_pose_or_a_twin_to_ten_degrees_and_a_tenth_of_the_diameter():
+    from rbot.twins import alike
+
+    T = _pose([0.4, -0.2, 1.0], [0.0, 0.0, 0.6])
+    up = turned(T, FLIP_X)
+    assert alike(T, up, [FLIP_X], 0.2) and not alike(T, up, [], 0.2)
+    assert alike(T, turned(up, exp_so3(np.radians(9.0) * np.array([0.0, 1.0, 0.0]))), [FLIP_X], 0.2)
+    assert not alike(T, turned(up, exp_so3(np.radians(12.0) * np.array([0.0, 1.0, 0.0]))), [FLIP_X], 0.2)
+    moved = T.copy()
+    moved[0, 3] += 0.021
+    assert not alike(T, moved, [FLIP_X], 0.2) and alike(T, moved, [FLIP_X], 0.22)
