@@ -15,7 +15,9 @@ from whichever of the two current poses, re-tracked or re-applied, the current f
 
 A correction that disagrees with a confident track (confidence >= CONFIDENT at frame k) by more
 than MAX_DISAGREEMENT_M or MAX_DISAGREEMENT_DEG is not applied but reported; so is one for a frame
-the history no longer holds, or a future one.
+the history no longer holds, or a future one. A track that a search moved (TrackResult.recovered)
+at k or within JUMP_FRAMES before it is not taken as confident: its confidence is the search's own
+choice among poses the frame may not tell apart.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from .geometry import check_pose, invert, rotation_angle
 
 HISTORY = 300
 CONFIDENT = 0.8
+JUMP_FRAMES = 10  # a track that a search moved (recovered) this many frames before k, or at k, is not taken as confident
 MAX_DISAGREEMENT_M = 0.03
 MAX_DISAGREEMENT_DEG = 10.0
 TRUSTED_M, TRUSTED_DEG = 0.01, 5.0  # a confident track this close to a correction keeps its own motion
@@ -45,12 +48,14 @@ class PoseHistory:
 
     def __init__(self, maxlen: int = HISTORY, frames_kept: int = 0):
         self.frames = deque(maxlen=maxlen)
+        self.jumps = deque(maxlen=maxlen)  # indices of the frames whose pose a search jumped to (recovered)
         self.images = deque(maxlen=frames_kept) if frames_kept > 0 else None
         self.index = -1  # the current frame's index; -1 before the first reset
 
     def start(self, T, frame=None) -> None:
         """A reset: the frame of the reset is frame 0, at T (or unknown)."""
         self.frames.clear()
+        self.jumps.clear()
         self.index = 0
         if T is not None:
             self.frames.append((0, T.copy(), 1.0))
@@ -59,11 +64,13 @@ class PoseHistory:
             if frame is not None:
                 self.images.append((0, np.array(frame)))
 
-    def record(self, T, confidence: float, same_frame: bool, frame=None) -> None:
+    def record(self, T, confidence: float, same_frame: bool, frame=None, jumped: bool = False) -> None:
         if self.index < 0:
             self.index = 0
         elif not same_frame:
             self.index += 1
+        if jumped and not (self.jumps and self.jumps[-1] == self.index):
+            self.jumps.append(self.index)
         if same_frame and self.frames and self.frames[-1][0] == self.index:
             self.frames.pop()
         self.frames.append((self.index, T.copy(), float(confidence)))
@@ -140,7 +147,9 @@ def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> Co
     T_k, conf_k = got
     d_m = float(np.linalg.norm(T_c[:3, 3] - T_k[:3, 3]))
     d_deg = float(np.degrees(rotation_angle(T_k[:3, :3].T @ T_c[:3, :3])))
-    disagrees = not force and conf_k >= CONFIDENT and (d_m > MAX_DISAGREEMENT_M or d_deg > MAX_DISAGREEMENT_DEG)
+    jumped = any(frame_index - JUMP_FRAMES <= j <= frame_index for j in h.jumps)  # confident, but just moved
+    disagrees = (not force and not jumped and conf_k >= CONFIDENT
+                 and (d_m > MAX_DISAGREEMENT_M or d_deg > MAX_DISAGREEMENT_DEG))
     D = T_c @ invert(T_k)
     # a track that agreed with the correction at k and was not lost since moved as the body did:
     # its motion is kept as it is; any other is re-tracked from the correction when the frames are kept

@@ -210,7 +210,7 @@ class Tracker:
         """Stage times into the result; the velocity (full from halfway between the lost threshold
         and 1, none when lost; kept as it was by a refinement of the same frame) and the last good pose."""
         result.timings_ms = dict(self.timers.ms)
-        self.history.record(result.T_camera_body, result.confidence, same_frame=refine, frame=frame)
+        self.history.record(result.T_camera_body, result.confidence, refine, frame, result.recovered)
         note = getattr(self.recovery, "note", None)
         if note is not None:
             note(result.lost)

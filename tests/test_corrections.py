@@ -157,6 +157,40 @@ def test_a_correction_against_a_confident_track_is_checked_on_the_image(scene):
 
 
 @requires_render
+def test_a_track_the_search_just_moved_does_not_refuse_a_correction(scene):
+    """The same correction, 10 cm off a confident track, is applied when that track's pose at the
+    corrected frame came from a jump of a search (recovered) within JUMP_FRAMES: its confidence is
+    the search's own choice, not a track that held (the mug of c_noisy, docs/results.md)."""
+    from rbot.corrections import JUMP_FRAMES
+
+    _, t, T, img = scene
+    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=8))
+    tr.reset(img, T)
+    P = T
+    for _ in range(3):
+        P = tr.track(img, P).T_camera_body
+    tr.history.jumps.append(1 - JUMP_FRAMES - 1)  # too long before frame 1: still refused
+    far = T.copy()
+    far[0, 3] += 0.10
+    assert not tr.correct(far, 1).applied
+    tr.history.jumps.append(1)
+    r = tr.correct(far, 1)
+    assert r.applied and r.reason == "" and r.disagreement_m > 0.09
+
+
+def test_history_notes_the_frames_a_search_jumped_to():
+    h = PoseHistory(maxlen=5)
+    h.start(np.eye(4))
+    h.record(np.eye(4), 0.9, same_frame=False)
+    h.record(np.eye(4), 0.95, same_frame=False, jumped=True)
+    h.record(np.eye(4), 0.96, same_frame=True, jumped=True)  # a refinement of the same frame: noted once
+    h.record(np.eye(4), 0.9, same_frame=False)
+    assert list(h.jumps) == [2]
+    h.start(np.eye(4))
+    assert list(h.jumps) == []
+
+
+@requires_render
 def test_multi_tracker_starts_and_corrects_one_body(templates_cache):
     """MultiTracker.initialize finds one body in its box; MultiTracker.correct moves that body only."""
     from conftest import render_over_photo
