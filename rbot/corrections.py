@@ -9,8 +9,9 @@ from it (motion model and last good pose moved with it).
 The motion tracked since k is only as good as that track: when it lost the body in between, T_c
 T_k^-1 T_now is as wrong as the track (a 10-frame-late truth, re-applied to a lost track, left the
 drill 28 cm off). With TrackerConfig.correction_frames > 0 the tracker also keeps copies of its
-last frames; a correction for a kept frame then re-tracks the frames k+1..now from T_c (the
-correspondence iterations with constant velocity, the colour model left as it is) and continues
+last frames; a correction for a kept frame then re-tracks the frames k+1..now from T_c (every
+CATCH_UP_STEP-th of them counted back from the current one, which always is; the correspondence
+iterations with constant velocity, the colour model left as it is) and continues
 from whichever of the two current poses, re-tracked or re-applied, the current frame scores higher.
 
 A correction that disagrees with a confident track (confidence >= CONFIDENT at frame k) by more
@@ -38,7 +39,7 @@ TRUSTED_M, TRUSTED_DEG = 0.01, 5.0  # a confident track this close to a correcti
 VERIFY_MARGIN = 0.05  # a disagreeing correction is applied if re-tracking from it scores at least this close
 CATCH_UP_LINES = 32  # lines and iterations per frame when re-tracking kept frames
 CATCH_UP_ITERATIONS = 3
-CATCH_UP_STEP = 1  # re-track every kept frame (2: every other one)
+CATCH_UP_STEP = 2  # re-track every other kept frame, counted back from the current one (1: every one)
 CATCH_UP_FINAL_LINES = 100  # the current frame: all iterations with these lines (the next track() refines)
 
 
