@@ -54,8 +54,8 @@ class TrackerConfig:
         that ends less confident than search_below, the rotations of a coarse view-sphere grid are
         tried at the tracked position and one taken if it scores 0.05 higher (rbot.recovery.search_here):
         a confident track stuck in a flipped pose (the L-bracket 100-170 deg off at 0.8) finds the truth.
-    search_twins: with search_every, the best candidate's silhouette twins (rbot.twins: a mug upside down)
-        scoring within 0.02 of it count as as good and the one nearest the track wins; False: the best.
+    search_twins: with search_every, the best pose's silhouette twins (rbot.twins: a mug upside down) that
+        score within 0.02 of it count as as good and the one nearest the track wins; False: the best.
     restart_min_px: restart only when the prediction moved the body's image by at least this much
         (rbot.motion.image_motion_px); 0 (default): always (5 px lost 8 points: docs/results.md).
     fast_motion_px: with motion_prediction, a frame whose predicted motion moves the body's image by

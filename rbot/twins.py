@@ -3,7 +3,7 @@
 A mug turned 180 deg about the line through its handle is upside down with the same outline from
 every side; a flat bottle turned half a turn about its axis too. A tracker of contours and colour
 histograms cannot tell a pose from its twin, so where it has to choose between them (a pose search
-that jumps) it takes the one nearest its track. Found here by projecting the template contour of
+that jumps) it takes, of those the frame scores alike, the one nearest its track. Found here by projecting the template contour of
 a few dozen views at each pose T and at T S, for S the turns by 90, 120, 180, 240 and 270 deg about
 the body axes (symmetry axes of the bundled and RBOT bodies lie along their box axes, through the
 box middle, the body origin).
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import exp_so3
+from .geometry import exp_so3, rotation_angle
 
 TWIN_MEDIAN, TWIN_MAX = 0.035, 0.05  # contour distance (share of the projected radius) over the views
 SAME_DEG, SAME_DIAMETERS = 10.0, 0.1  # alike(): poses this close in rotation and translation are one
@@ -76,8 +76,6 @@ def turned(T, S) -> np.ndarray:
 
 def alike(T_a, T_b, twins, diameter: float) -> bool:
     """T_b is T_a or one of its twins T_a S, to SAME_DEG and SAME_DIAMETERS x `diameter` (m)."""
-    from .geometry import rotation_angle
-
     reach = SAME_DIAMETERS * diameter
     if np.linalg.norm(np.asarray(T_a)[:3, 3] - np.asarray(T_b)[:3, 3]) > reach:
         return False
