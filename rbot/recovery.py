@@ -123,8 +123,8 @@ def nearest_twin_of(tracker, frame, T_given, found, T_ref, n_iterations: int):
     """(result, pose) from the search's candidates `found` and their silhouette twins (rbot.twins,
     scored on the frame): of the best-scoring pose and the poses that are it or a twin of it
     (rbot.twins.alike: to 10 deg and a tenth of the diameter) scoring within TWIN_TOLERANCE of it,
-    the one nearest T_ref's rotation. When the image cannot tell a pose from its twin (a mug upside down),
-    the one that keeps the track where it was. Without config.search_twins: the best candidate."""
+    the one nearest T_ref's rotation. When the image cannot tell a pose from its twin (a mug upside
+    down), the one that keeps the track where it was. Without config.search_twins: the best candidate."""
     from .twins import alike, silhouette_twins, turned
 
     if not tracker.config.search_twins:

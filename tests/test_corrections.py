@@ -139,10 +139,8 @@ def test_a_correction_after_a_lost_stretch_is_retracked_over_the_kept_frames(sce
     assert r.applied and r.retracked and e_t < 0.005 and e_r < 2.0
 
 
-@requires_render
-def test_a_correction_against_a_confident_track_is_checked_on_the_image(scene):
-    """With the frames kept, a correction 10 cm off a confident track is re-tracked and refused
-    because the image scores it far lower (the reason says by how much)."""
+def _three_frames_and_a_far_correction(scene):
+    """(tracker with 8 frames kept, tracked 3 frames on the scene's frame; the truth; the truth 10 cm off)."""
     _, t, T, img = scene
     tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=8))
     tr.reset(img, T)
@@ -151,6 +149,14 @@ def test_a_correction_against_a_confident_track_is_checked_on_the_image(scene):
         P = tr.track(img, P).T_camera_body
     far = T.copy()
     far[0, 3] += 0.10
+    return tr, T, far
+
+
+@requires_render
+def test_a_correction_against_a_confident_track_is_checked_on_the_image(scene):
+    """With the frames kept, a correction 10 cm off a confident track is re-tracked and refused
+    because the image scores it far lower (the reason says by how much)."""
+    tr, T, far = _three_frames_and_a_far_correction(scene)
     r = tr.correct(far, 1)
     assert not r.applied and "disagrees with a confident track" in r.reason and "scores" in r.reason
     assert pose_errors(tr.history.at(3)[0], T)[0] < 0.005  # the track is untouched
@@ -163,15 +169,8 @@ def test_a_track_the_search_just_moved_does_not_refuse_a_correction(scene):
     the search's own choice, not a track that held (the mug of c_noisy, docs/results.md)."""
     from rbot.corrections import JUMP_FRAMES
 
-    _, t, T, img = scene
-    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=8))
-    tr.reset(img, T)
-    P = T
-    for _ in range(3):
-        P = tr.track(img, P).T_camera_body
+    tr, _, far = _three_frames_and_a_far_correction(scene)
     tr.history.jumps.append(1 - JUMP_FRAMES - 1)  # too long before frame 1: still refused
-    far = T.copy()
-    far[0, 3] += 0.10
     assert not tr.correct(far, 1).applied
     tr.history.jumps.append(1)
     r = tr.correct(far, 1)
