@@ -11,14 +11,20 @@ T_k^-1 T_now is as wrong as the track (a 10-frame-late truth, re-applied to a lo
 drill 28 cm off). With TrackerConfig.correction_frames > 0 the tracker also keeps copies of its
 last frames; a correction for a kept frame then re-tracks the frames k+1..now from T_c (every
 CATCH_UP_STEP-th of them counted back from the current one, which always is; the correspondence
-iterations with constant velocity, the colour model left as it is) and continues
-from whichever of the two current poses, re-tracked or re-applied, the current frame scores higher.
+iterations from a prediction, the colour model left as it is) and continues from whichever of the
+two current poses, re-tracked or re-applied, the current frame scores higher. The prediction of
+each re-tracked frame is the motion the track made between the two frames (_predict) when the
+track was not lost and no search moved it since k: a track wrong by a rotation the frame cannot
+see (the mug about its axis) still moves as the body does; otherwise the constant velocity of
+the re-tracked poses.
 
 A correction that disagrees with a confident track (confidence >= CONFIDENT at frame k) by more
-than MAX_DISAGREEMENT_M or MAX_DISAGREEMENT_DEG is not applied but reported; so is one for a frame
-the history no longer holds, or a future one. A track that a search moved (TrackResult.recovered)
-at k or within JUMP_FRAMES before it is not taken as confident: its confidence is the search's own
-choice among poses the frame may not tell apart.
+than MAX_DISAGREEMENT_M or MAX_DISAGREEMENT_DEG is checked on the image: re-tracked from it, the
+current frame must score it at least as high as the lost threshold or VERIFY_MARGIN below the
+track, whichever is lower, else it is not applied but reported (CorrectionResult.disagreed tells
+either way); so is one for a frame the history no longer holds, or a future one. A track that a
+search moved (TrackResult.recovered) at k or within JUMP_FRAMES before it is not taken as
+confident: its confidence is the search's own choice among poses the frame may not tell apart.
 """
 from __future__ import annotations
 
@@ -36,7 +42,7 @@ JUMP_FRAMES = 10  # a track that a search moved (recovered) this many frames bef
 MAX_DISAGREEMENT_M = 0.03
 MAX_DISAGREEMENT_DEG = 10.0
 TRUSTED_M, TRUSTED_DEG = 0.01, 5.0  # a confident track this close to a correction keeps its own motion
-VERIFY_MARGIN = 0.05  # a disagreeing correction is applied if re-tracking from it scores at least this close
+VERIFY_MARGIN = 0.05  # a disagreeing correction is applied if re-tracking from it scores this close (or is not lost)
 CATCH_UP_LINES = 32  # lines and iterations per frame when re-tracking kept frames
 CATCH_UP_ITERATIONS = 3
 CATCH_UP_STEP = 2  # re-track every other kept frame, counted back from the current one (1: every one)
@@ -79,6 +85,10 @@ class PoseHistory:
             self.images.append((self.index, np.array(frame)))  # a copy: the caller may reuse its buffer
 
     def at(self, k: int):
+        if self.frames:  # the indices are consecutive: look there first
+            n = k - self.frames[0][0]
+            if 0 <= n < len(self.frames) and self.frames[n][0] == k:
+                return self.frames[n][1:]
         for i, T, c in self.frames:
             if i == k:
                 return T, c
@@ -116,7 +126,8 @@ class CorrectionResult:
     """applied: the correction was taken; T_camera_body: the current pose to continue from (the
     corrected one, or the tracked one when not applied); reason: why not, '' when applied;
     disagreement_m / disagreement_deg: the correction against the tracked pose of its frame;
-    retracked: the current pose comes from re-tracking the kept frames since (correction_frames)."""
+    retracked: the current pose comes from re-tracking the kept frames since (correction_frames);
+    disagreed: it disagreed with a confident track (then applied only if the image bore it out)."""
 
     applied: bool
     T_camera_body: np.ndarray | None
@@ -124,6 +135,7 @@ class CorrectionResult:
     disagreement_m: float = float("nan")
     disagreement_deg: float = float("nan")
     retracked: bool = False
+    disagreed: bool = False
 
 
 def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> CorrectionResult:
@@ -161,12 +173,14 @@ def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> Co
     if disagrees:
         # not applied blindly: only when the current frame scores the track re-made from it about as
         # high as the tracker's own (a pose the image cannot tell apart, e.g. a flip of a flat body)
-        if rt is None or rt.confidence < rt.live_confidence - VERIFY_MARGIN:
+        # (or one the track holds confidently wrong: the frame then scores the truth lower, but not lost)
+        need = None if rt is None else min(rt.live_confidence - VERIFY_MARGIN, tracker.config.lost_threshold)
+        if rt is None or rt.confidence < need:
             scores = "" if rt is None else (f"; re-tracked from it the current frame scores {rt.confidence:.2f} "
                                             f"against {rt.live_confidence:.2f}")
             return CorrectionResult(False, T_now, f"it disagrees with a confident track (confidence {conf_k:.2f}) by "
                                     f"{100 * d_m:.1f} cm / {d_deg:.1f} deg{scores}; force=True applies it anyway",
-                                    d_m, d_deg)
+                                    d_m, d_deg, disagreed=True)
         use = True
     else:
         use = rt is not None and rt.confidence > rt.reapplied_confidence
@@ -178,7 +192,7 @@ def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> Co
     tracker.motion.replace_last(T_new)  # the motion model and the last good pose move with the track
     if tracker._last_good is not None:
         tracker._last_good = T_new.copy() if use else D @ tracker._last_good
-    return CorrectionResult(True, T_new.copy(), "", d_m, d_deg, use)
+    return CorrectionResult(True, T_new.copy(), "", d_m, d_deg, use, disagrees)
 
 
 @dataclass
@@ -193,27 +207,57 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
     """_Retracked: the poses re-tracked from T_c over the kept frames k+1..now and the current
     frame's confidence in them, in the re-applied pose `reapplied` and in the tracker's own T_now;
     None when a frame since k is not kept or the re-tracked pose leaves too few lines."""
-    frames = tracker.history.frames_since(k)
+    h = tracker.history
+    frames = h.frames_since(k)
     if not frames:
         return None
     cfg = tracker.config
     light, final_method = (tracker.method.with_lines(n) for n in (CATCH_UP_LINES, CATCH_UP_FINAL_LINES))
+    follow = (not any(i >= k for i in h.jumps)
+              and min((c for i, _, c in h.frames if i > k), default=1.0) >= cfg.lost_threshold)
     poses = {k: T_c}
-    T_prev, T = None, T_c
+    T_prev, T, i = None, T_c, k
     for j, frame in enumerate(frames, k + 1):
-        last = j == k + len(frames)  # the current frame: all iterations, CATCH_UP_FINAL_LINES lines
-        if not last and (k + len(frames) - j) % CATCH_UP_STEP:
+        last = j == h.index  # the current frame: all iterations, CATCH_UP_FINAL_LINES lines
+        if not last and (h.index - j) % CATCH_UP_STEP:
             continue  # every CATCH_UP_STEP-th kept frame, counted back from the current one
-        start = T if T_prev is None else T @ invert(T_prev) @ T  # constant velocity of the re-tracked poses
+        start = _predict(h, j, i, T, T_prev, follow)
         T_new = tracker.backend.iterations(final_method if last else light, tracker.histograms, frame, start,
                                            range(cfg.n_corr_iterations if last else
                                                  min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
                                            tracker.occlusion, tracker.timers, True)[0]
-        T_prev, T = T, T_new
+        T_prev, T, i = T, T_new, j
         poses[j] = T
     (r, final), (r_re, _) = (tracker.evaluate(frames[-1], P, P, 0) for P in (T, reapplied))
     if final is None:
         return None
     live = tracker.evaluate(frames[-1], T_now, T_now, 0)[0].confidence if with_live else float("nan")
-    poses[tracker.history.index] = final
-    return _Retracked(poses, r.confidence, r_re.confidence, live)
+    poses[h.index] = final
+    return _Retracked(_between(poses), r.confidence, r_re.confidence, live)
+
+
+def _between(poses: dict) -> dict:
+    """The re-tracked poses and, for the frames skipped between two of them, poses in between (the
+    weighted mean of the two rotations made a rotation again, the translation linear): a later
+    correction for such a frame is judged against these, not against the track's old pose."""
+    done = sorted(poses)
+    out = dict(poses)
+    for a, b in zip(done, done[1:]):
+        for j in range(a + 1, b):
+            s = (j - a) / (b - a)
+            T = (1 - s) * poses[a] + s * poses[b]
+            R = T[:3, :3]
+            for _ in range(3):  # Newton steps of the polar decomposition (numpy's SVD costs 4x more)
+                R = 1.5 * R - 0.5 * R @ R.T @ R
+            T[:3, :3] = R
+            out[j] = T
+    return out
+
+
+def _predict(h: PoseHistory, j: int, i: int, T, T_prev, follow: bool):
+    """Where the re-tracking starts on frame j from its pose T on frame i (T_prev the one before):
+    with `follow`, T moved as the track moved from i to j (T_j T_i^-1, camera frame); else the
+    constant velocity of the re-tracked poses (none on the first step)."""
+    if follow:
+        return h.at(j)[0] @ invert(h.at(i)[0]) @ T
+    return T if T_prev is None else T @ invert(T_prev) @ T

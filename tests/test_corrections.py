@@ -137,6 +137,10 @@ def test_a_correction_after_a_lost_stretch_is_retracked_over_the_kept_frames(sce
     assert out[0][0].applied and not out[0][0].retracked and (e0_t > 0.05 or e0_r > 5.0)  # outside the RBOT rule
     r, (e_t, e_r) = out[8]
     assert r.applied and r.retracked and e_t < 0.005 and e_r < 2.0
+    # every other frame was re-tracked (6, 4, 2); the ones between are not left at the wrong track's poses
+    for j in (3, 5):
+        e_t, e_r = pose_errors(tr.history.at(j)[0], truth[j])
+        assert e_t < 0.01 and e_r < 2.0, (j, e_t, e_r)  # the track there was 16 cm off
 
 
 def _three_frames_and_a_far_correction(scene):
@@ -220,3 +224,53 @@ def test_multi_tracker_starts_and_corrects_one_body(templates_cache):
     assert np.array_equal(mt.trackers[1].history.at(3)[0], bracket_before)  # the other body is untouched
     with pytest.raises(InputError, match="body index"):
         mt.correct(2, Tc, 1)
+
+
+def test_frames_skipped_by_the_retracking_get_poses_between_their_neighbours():
+    from rbot.corrections import _between
+    from rbot.geometry import log_se3
+
+    a = exp_se3(np.array([0.1, -0.2, 0.3, 0.02, 0.01, 0.6]))
+    b = a @ exp_se3(np.array([0.3, 0.1, -0.2, 0.01, 0.03, 0.01]))
+    out = _between({4: a, 6: b})
+    assert sorted(out) == [4, 5, 6] and out[4] is a and out[6] is b
+    mid = a @ exp_se3(0.5 * log_se3(np.linalg.inv(a) @ b))  # the geodesic midpoint
+    assert np.allclose(out[5][:3, :3], mid[:3, :3], atol=1e-9) and np.allclose(out[5][:3, 3], mid[:3, 3], atol=1e-3)
+    assert np.allclose(out[5][:3, :3] @ out[5][:3, :3].T, np.eye(3), atol=1e-12)
+
+
+def test_retracking_follows_the_track_unless_it_was_lost():
+    """The prediction of a re-tracked frame: the motion the track made between the two frames
+    (camera frame) when it may be followed; else the constant velocity of the re-tracked poses."""
+    from rbot.corrections import _predict
+
+    h = PoseHistory(maxlen=10)
+    T0 = exp_se3(np.array([0.2, 0.1, 0.0, 0.0, 0.0, 0.6]))
+    h.start(T0)
+    steps = [exp_se3(np.array([0.0, 0.1 * i, 0.0, 0.002, 0.0, 0.0])) for i in range(1, 4)]
+    for m in steps:  # an accelerating turn
+        h.record(h.at(h.index)[0] @ m, 0.9, same_frame=False)
+    E = exp_se3(np.array([0.0, 0.0, 0.7, 0.0, 0.0, 0.0]))  # the re-tracked poses: the track turned 40 deg
+    T1, T2 = h.at(1)[0] @ E, h.at(2)[0] @ E                 # about the body's z (a rotation it cannot see)
+    followed = _predict(h, 3, 2, T2, T1, True)
+    assert np.allclose(followed, h.at(3)[0] @ np.linalg.inv(h.at(2)[0]) @ T2)
+    assert np.allclose(followed, h.at(3)[0] @ E)  # a track wrong by a fixed body rotation moves as the body does
+    assert np.allclose(_predict(h, 3, 2, T2, T1, False), T2 @ np.linalg.inv(T1) @ T2)
+    assert np.allclose(_predict(h, 1, 0, T0, None, False), T0)  # the first step: no velocity yet
+
+
+def test_a_disagreeing_correction_is_applied_when_the_image_bears_it_out(scene, monkeypatch):
+    """A correction 10 cm off a confident track, re-tracked: applied (and said to have disagreed)
+    when the current frame scores the re-tracked pose above the lost threshold, even if below the
+    track's own score; refused below it."""
+    import rbot.corrections as C
+
+    for score, applied in ((0.6, True), (0.45, False)):
+        tr, T, far = _three_frames_and_a_far_correction(scene)
+        def fake(tracker, T_c, k, T_now, reapplied, with_live, score=score):
+            return C._Retracked({k: T_c, tracker.history.index: T_c}, score, 0.0, 1.0)
+        monkeypatch.setattr(C, "_retrack", fake)
+        r = tr.correct(far, 1)
+        assert r.applied is applied and r.disagreed and r.disagreement_m > 0.09
+        if not applied:
+            assert "scores 0.45 against 1.00" in r.reason
