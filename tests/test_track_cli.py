@@ -162,3 +162,32 @@ def test_track_from_a_box(tmp_path, capsys):
                        (["--init-box", box, "--init-distance", "-1"], "--init-distance")):
         assert main(base + extra + ["--out", str(tmp_path / "x")]) == 1
         assert msg in capsys.readouterr().err
+
+
+def test_a_correction_applied_against_a_confident_track_is_said_on_stderr(capsys):
+    """rbot track --detections: a late pose that disagreed with a confident track but was borne out
+    by the image is applied and named on stderr; a refused one names the reason."""
+    from rbot.cli.track import _apply_detection
+    from rbot.corrections import CorrectionResult
+
+    class Fake:
+        def __init__(self, result):
+            self.result = result
+
+        def correct(self, T, k):
+            return self.result
+
+        def refine(self, frame, T):
+            return ("refined", T)
+
+    T = np.eye(4)
+    ok = CorrectionResult(True, T, "", 0.052, 31.4, retracked=True, disagreed=True)
+    out, restart = _apply_detection(Fake(ok), None, ("pose", 7, T), 17, ["old"], 0)
+    assert out == [("refined", T)] and restart == 0
+    assert "frame 17: correction for frame 7 applied against a confident track (5.2 cm / 31.4 deg" in capsys.readouterr().err
+    no = CorrectionResult(False, T, "it disagrees with a confident track", 0.1, 2.0, disagreed=True)
+    assert _apply_detection(Fake(no), None, ("pose", 7, T), 17, ["old"], 0) == (["old"], 0)
+    assert "correction for frame 7 not applied: it disagrees" in capsys.readouterr().err
+    plain = CorrectionResult(True, T, "", 0.001, 0.2)
+    _apply_detection(Fake(plain), None, ("pose", 7, T), 17, ["old"], 0)
+    assert capsys.readouterr().err == ""

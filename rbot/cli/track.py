@@ -96,6 +96,10 @@ def _apply_detection(tracker, frame, det, i, results, restart):
             why = c.reason if c is not None else f"it is older than the restart at frame {restart}"
             print(f"rbot track: frame {i}: correction for frame {k} not applied: {why}", file=sys.stderr)
             return results, restart
+        if c.disagreed:  # applied, but worth knowing: the track and the other system parted ways
+            print(f"rbot track: frame {i}: correction for frame {k} applied against a confident track "
+                  f"({100 * c.disagreement_m:.1f} cm / {c.disagreement_deg:.1f} deg off it; re-tracked from it, "
+                  f"the current frame bears it out)", file=sys.stderr)
         return [tracker.refine(frame, c.T_camera_body)], restart
     if k != i:
         print(f"rbot track: frame {i}: a box for frame {k} arrived late; boxes restart only the frame they are for",
