@@ -23,7 +23,7 @@ from rbot.cli.evaluate import parse_settings, parse_symmetry
 from rbot.config import TRACK_DEFAULTS
 
 
-def run(factory, ds, obj, variant, delay, every, force, axis, n_frames=None, corrections=True):
+def run(factory, ds, obj, variant, delay, every, force, axis, n_frames=None, corrections=True, first=None):
     """One no-reset run: (per-frame success (N-1,), applied, refused, correction ms list, ms of the
     corrections that re-tracked)."""
     poses = ds.poses_of(obj, variant)
@@ -32,7 +32,7 @@ def run(factory, ds, obj, variant, delay, every, force, axis, n_frames=None, cor
     tracker.reset(ds.frame(obj, variant, 0), poses[0])
     T = poses[0]
     ok, cost, cost_rt, applied, refused = [], [], [], 0, 0
-    start = delay + every
+    start = delay + every if first is None else first  # the first frame at which a correction arrives
     for i in range(1, n):
         T = tracker.track(ds.frame(obj, variant, i), T).T_camera_body
         if corrections and i >= start and (i - start) % every == 0:
@@ -54,6 +54,9 @@ def main():
     ap.add_argument("root")
     ap.add_argument("--delay", type=int, default=10)
     ap.add_argument("--every", type=int, default=30)
+    ap.add_argument("--first", type=int, default=None,
+                    help="the frame at which the first correction arrives (default delay + every); other values "
+                         "give other schedules of the same frames, to average out the chaos of runs without resets")
     ap.add_argument("--force", action="store_true")
     ap.add_argument("--correction-frames", type=int, default=0,
                     help="TrackerConfig.correction_frames: frames kept to re-track from a correction")
@@ -64,13 +67,16 @@ def main():
     ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS[@X,Y,Z][:N]")
     ap.add_argument("--objects", nargs="+", default=None, help="only these objects (default: all)")
     args = ap.parse_args()
+    if args.first is not None and args.first < args.delay:
+        ap.error(f"--first {args.first}: the first correction is for frame first - delay, so --first must be >= --delay")
     ds = RbotDataset(args.root)
     symmetry = parse_symmetry(args.symmetry)
     factory = make_tracker_factory("srt3d", **dict(TRACK_DEFAULTS, correction_frames=args.correction_frames,
                                                    **parse_settings(args.set)))
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, date "
           f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/bench_corrections.py {args.root} "
-          f"--delay {args.delay} --every {args.every} --correction-frames {args.correction_frames}"
+          f"--delay {args.delay} --every {args.every}{'' if args.first is None else f' --first {args.first}'} "
+          f"--correction-frames {args.correction_frames}"
           f"{' --force' if args.force else ''}{''.join(' --set ' + s for s in args.set)}"
           f"{''.join(' --symmetry ' + s for s in args.symmetry)}`; variants {args.variants}")
     print("| object | no corrections | with corrections | applied / refused | cost per correction median / max (ms) | "
@@ -82,7 +88,8 @@ def main():
             axis = symmetry.get(obj)
             plain.append(run(factory, ds, obj, v, args.delay, args.every, args.force, axis, args.frames,
                              corrections=False)[0])
-            ok, a, r, c, c_rt = run(factory, ds, obj, v, args.delay, args.every, args.force, axis, args.frames)
+            ok, a, r, c, c_rt = run(factory, ds, obj, v, args.delay, args.every, args.force, axis, args.frames,
+                                    first=args.first)
             corr.append(ok)
             cost += c
             rt += c_rt
