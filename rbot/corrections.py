@@ -127,7 +127,8 @@ class CorrectionResult:
     corrected one, or the tracked one when not applied); reason: why not, '' when applied;
     disagreement_m / disagreement_deg: the correction against the tracked pose of its frame;
     retracked: the current pose comes from re-tracking the kept frames since (correction_frames);
-    disagreed: it disagreed with a confident track (then applied only if the image bore it out)."""
+    disagreed: it disagreed with a confident track (then applied only if the image bore it out;
+    not judged with force=True)."""
 
     applied: bool
     T_camera_body: np.ndarray | None
