@@ -562,11 +562,12 @@ def rasterise_depth(vertices, faces, R, t, fx, fy, cx, cy, step, out, front_only
 def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
                      fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
                      sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first=0,
-                     occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0, prior_r=0.0, prior_t=0.0):
+                     occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0, prior_r=0.0, prior_t=0.0, average=0):
     """Correspondence iterations first..n_corr-1 of one frame for one body: closest view, lines and
     distributions (build_lines), Newton steps (newton_updates). With a depth image of the other
     bodies (occ_depth, rbot.occlusion), lines they cover are dropped in every iteration.
-    Returns (T, steps)."""
+    Returns (T, steps); with average > 1, T is the element-wise mean of the poses after the last
+    `average` iterations (not a rotation yet: the caller projects it back)."""
     keep = np.ones(n_lines, dtype=np.bool_)
     occluded = occ_depth.shape[0] > 0
     out_idx = np.empty(n_lines, np.int64)
@@ -581,7 +582,11 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
     weight = np.empty(n_lines)
     T_prior = T.copy()  # the frame's start (the prediction): the pose prior_r / prior_t pull towards
     steps = 0
+    total = np.zeros((4, 4))
     for i in range(first, n_corr):
+        if i > first and i - 1 >= n_corr - average:
+            total += T  # the pose after iteration i - 1
+
         scale = scales[i] if i < scales.shape[0] else scales[scales.shape[0] - 1]
         R = T[:3, :3].copy()
         t = T[:3, 3].copy()
@@ -607,4 +612,7 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
                               out_prob, count, weight, fx, fy, cx, cy, n_update, n_global, learning_rate, lam_r,
                               lam_t, min_valid, T_prior, prior_r, prior_t)
         steps += n
+    if average > 1 and n_corr > first:
+        total += T
+        return total / min(average, n_corr - first), steps
     return T, steps

@@ -37,23 +37,20 @@ class TrackerConfig:
     recovery_max_hypotheses: bound on the hypotheses tried per lost frame (each costs ~3/7 of a frame).
     normalised_confidence: divide the confidence by the contrast the colour model itself allows
         (ColorHistograms.separability), so that image noise, which lowers both, does not read as loss.
-    reference_separability: with normalised_confidence, divide by the separability the colour model
-        had when it was initialised (reset or first frame) instead of its current one: the noise of the
-        camera still cancels, but a model that a wrong pose has contaminated no longer hides the loss.
+    reference_separability: with normalised_confidence, divide by the separability the colour model had
+        when initialised (reset or first frame): noise still cancels, a contaminated model hides no loss.
     global_search: with recovery, when the local search has failed, search the whole image: regions
         whose colours the colour model calls foreground, and pose hypotheses there (rbot.recovery.GlobalSearch).
     global_min_confidence: what a global-search candidate needs to be tried on the next frame.
     doubt_threshold: with recovery, a frame not lost but less confident than this gets the recovery
         hypotheses around its own pose, one taken if 0.05 higher (LocalSearch.second_opinion); 0: off.
-    restart_threshold: with motion_prediction, a frame less confident than this is tracked a second
-        time from the pose given (no prediction), and the more confident of the two kept: a velocity
-        taken from one bad frame is not extrapolated into the next (rbot.recovery.restart); 0: off.
+    restart_threshold: with motion_prediction, a frame less confident than this is tracked again from
+        the pose given, the more confident of the two kept (rbot.recovery.restart); 0: off.
     restart_drop: also restart a frame whose confidence fell by more than this from the previous
         frame's (rbot.recovery.doubtful); 0: off.
     search_every / search_below: with motion_prediction, on every search_every-th frame (0: never)
         that ends less confident than search_below, the rotations of a coarse view-sphere grid are
-        tried at the tracked position and one taken if it scores 0.05 higher (rbot.recovery.search_here):
-        a confident track stuck in a flipped pose (the L-bracket 100-170 deg off at 0.8) finds the truth.
+        tried at the tracked position, one taken if it scores 0.05 higher (rbot.recovery.search_here).
     search_twins: with search_every, the best pose's silhouette twins (rbot.twins: a mug upside down) that
         score within 0.02 of it count as as good and the one nearest the track wins; False: the best.
     restart_min_px: restart only when the prediction moved the body's image by at least this much
@@ -64,12 +61,12 @@ class TrackerConfig:
         a wider basin only where the motion is large; 0 turns it off.
     fast_motion_scales / fast_motion_iterations: the scales and correspondence iterations of such a frame.
     prior_rotation (per rad^2) / prior_translation (per m^2): a quadratic pull of every Newton step
-        towards the frame's starting pose (the prediction, with motion_prediction), so that the
-        directions the image cannot tell apart (a cylinder seen side-on tilts either way with the
-        same silhouette) follow the motion instead of drifting; 0 turns it off.
-    correction_frames: how many recent frames the tracker keeps (a copy each, ~1 MB at 640 x 512)
-        for late corrections: a correction for a frame still kept re-tracks the frames since it from
-        the corrected pose, instead of only re-applying the motion tracked then (rbot.corrections).
+        towards the frame's starting pose (the prediction), so that directions the image cannot tell
+        apart (a cylinder seen side-on tilts either way alike) follow the motion; 0 turns it off.
+    average_last: a frame's pose is the mean of the poses after its last `average_last` iterations
+        (rbot.backends.base.mean_pose: at the finest scale each still moves it 1-2 deg); 0, 1: off.
+    correction_frames: recent frames kept (a copy each, ~1 MB at 640 x 512) for late corrections: one
+        for a kept frame can re-track the frames since from the corrected pose (rbot.corrections).
     """
 
     n_lines: int = 200
@@ -115,6 +112,7 @@ class TrackerConfig:
     prior_translation: float = 0.0
     fast_motion_scales: tuple = (9, 7, 5, 2, 1)
     fast_motion_iterations: int = 12
+    average_last: int = 0
 
     def __post_init__(self):
         def need(cond, msg):
@@ -161,6 +159,8 @@ class TrackerConfig:
         need(all(s > 0 for s in self.standard_deviations), "standard_deviations must be positive")
         need(self.min_continuous_distance >= 0, "min_continuous_distance must be >= 0")
         need(self.n_corr_iterations >= 1 and self.n_update_iterations >= 1, "iteration counts must be >= 1")
+        most = min(self.n_corr_iterations, self.fast_motion_iterations)
+        need(0 <= self.average_last <= most, f"average_last must be in 0..{most} (iterations), got {self.average_last}")
         need(0 <= self.n_global_iterations <= self.n_update_iterations,
              "n_global_iterations must be in 0..n_update_iterations")
         need(self.learning_rate >= 0, "learning_rate must be >= 0")
@@ -225,4 +225,5 @@ PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}
 #: frames whose predicted motion is 30 px or more, the restart of frames below 0.85 and, every 5th
 #: frame below 0.9, the search of other rotations at the tracked position.
 TRACK_DEFAULTS = dict(motion_prediction=True, recovery=True, normalised_confidence=True, n_bins=16,
-                      reference_separability=True, fast_motion_px=30.0, restart_threshold=0.85, search_every=5)
+                      reference_separability=True, fast_motion_px=30.0, restart_threshold=0.85, search_every=5,
+                      average_last=4)

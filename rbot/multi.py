@@ -188,7 +188,8 @@ class MultiTracker:
             tr = self.trackers[k]
             tr.occlusion = maps[k]
             method = tr.method.for_frame(T0[k], start[k])
-            T, n = tr.iterate(frame, start[k], range(method.config.n_corr_iterations), method=method)
+            T, n = tr.iterate(frame, start[k], range(method.config.n_corr_iterations), method=method,
+                             average=tr.config.average_last)
             results[k], T_final = tr.evaluate(frame, T0[k], T, n)
             if start[k] is not T0[k]:  # as Tracker does
                 results[k], T_final = look_again(tr, frame, T0[k], start[k], results[k], T_final)

@@ -155,7 +155,7 @@ def restart(tracker, frame, T_given, T_start, result, T_final):
     if np.array_equal(T_start, T_given) or (
             cfg.restart_min_px > 0 and tracker.method.image_motion_px(T_given, T_start) < cfg.restart_min_px):
         return result, T_final
-    T, n = tracker.iterate(frame, T_given, range(cfg.n_corr_iterations))
+    T, n = tracker.iterate(frame, T_given, range(cfg.n_corr_iterations), average=cfg.average_last)
     r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
     if p is None or r.confidence <= result.confidence:
         result.n_iterations = r.n_iterations

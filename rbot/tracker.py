@@ -141,7 +141,7 @@ class Tracker:
         if not self._colour_model_ready(frame, start):                         # initialise the colour model
             return self._remember(TrackResult(T_given, 0, 0.0, True, 0), refine, frame)
         method = self.method.for_frame(T_given, start)                         # a wider basin for fast motion
-        T, n = self.iterate(frame, start, range(method.config.n_corr_iterations), method=method)  # iterations
+        T, n = self.iterate(frame, start, range(method.config.n_corr_iterations), method=method, average=cfg.average_last)
         result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
         if predict:                                                           # doubtful: from the given pose,
             result, T_final = look_again(self, frame, T_given, start, result, T_final)  # other rotations
@@ -178,10 +178,10 @@ class Tracker:
         self.backend.update_colour_model(self.method, self.histograms, frame, T)
         self._separability_ref = self.histograms.separability() if self.histograms.initialized else None
 
-    def iterate(self, frame, T, iterations, fused: bool = True, method=None):
-        """Correspondence iterations `iterations` (indices) from pose T: (T, Newton steps taken)."""
+    def iterate(self, frame, T, iterations, fused: bool = True, method=None, average: int = 0):
+        """Correspondence iterations `iterations` from pose T: (T, Newton steps); average > 1: the mean pose of the last ones."""
         return self.backend.iterations(self.method if method is None else method, self.histograms, frame, T,
-                                       iterations, self.occlusion, self.timers, fused)
+                                       iterations, self.occlusion, self.timers, fused, average=average)
 
     def evaluate(self, frame, T_given, T, n_iter):
         """(TrackResult, final pose or None): confidence and line count at the final pose T (after

@@ -3,7 +3,7 @@ trackers on the same frames, their track() calls alternated (A B, then B A on th
 that the drift of this VM's speed (up to 2x within minutes) falls on both alike. Reports the mean
 and median per-frame difference with a bootstrap 95 % interval.
 
-Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain|defaults-no-restart|defaults-no-search|defaults-no-twins]
+Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain|defaults-no-restart|defaults-no-search|defaults-no-twins|defaults-no-average]
        [--b prediction|defaults|two-bodies|two-trackers] [--frames 200] [--passes 3] [--threads N] [--variant c_noisy]
 ROOT: rendered RBOT-style sequences (a_regular of every object, or --variant; for --b two-bodies the d_occlusion
 frames, A one body and B a MultiTracker of the body and the occluder, as d_occlusion_modeled; for
@@ -30,7 +30,8 @@ from rbot.config import TRACK_DEFAULTS
 CONFIGS = {"plain": {}, "prediction": dict(motion_prediction=True), "defaults": dict(TRACK_DEFAULTS),
            "defaults-no-restart": dict(TRACK_DEFAULTS, restart_threshold=0.0, search_every=0),
            "defaults-no-search": dict(TRACK_DEFAULTS, search_every=0),
-           "defaults-no-twins": dict(TRACK_DEFAULTS, search_twins=False)}
+           "defaults-no-twins": dict(TRACK_DEFAULTS, search_twins=False),
+           "defaults-no-average": dict(TRACK_DEFAULTS, average_last=0)}
 
 
 class _Independent:

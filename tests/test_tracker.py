@@ -435,3 +435,38 @@ def test_multi_body_searches_a_flipped_body_as_a_tracker_does(templates_cache):
     e_t, e_r = pose_errors(got[0].T_camera_body, T1)
     assert e_t < 0.01 and e_r < 2.0 and got[0].recovered, (e_t, e_r)
     assert pose_errors(got[1].T_camera_body, T2)[1] < 2.0
+
+
+@requires_render
+def test_averaging_the_last_iterations_in_every_path(scene, rng):
+    """average_last: the fused compiled loop, the compiled per-iteration path and the numpy reference
+    give the same mean of the poses after the last iterations, made a rotation again (mean_pose),
+    and on perturbed starts it lies nearer the truth than the pose after the last iteration."""
+    from rbot.backends.base import mean_pose
+
+    _, t, T, img = scene
+    P0 = _perturb(T, rng)
+    poses = []
+    for backend, fused in (("numpy", True), ("numba", True), ("numba", False)):
+        tr = Tracker(t, CAM, TrackerConfig(average_last=4), backend=backend)
+        tr.reset(img, T)
+        poses.append(tr.iterate(img, P0, range(7), fused=fused, average=4)[0])
+    assert np.abs(poses[0] - poses[1]).max() < 1e-9 and np.abs(poses[1] - poses[2]).max() < 1e-9
+    after = [tr.iterate(img, P0, range(k))[0] for k in (4, 5, 6, 7)]  # the poses after iterations 3..6
+    mean = np.mean(after, axis=0)
+    assert np.abs(poses[1][:3, 3] - mean[:3, 3]).max() < 1e-9 and np.abs(poses[1][:3, :3] - mean[:3, :3]).max() < 1e-3
+    assert np.abs(mean_pose(4 * mean, 4) - poses[1]).max() < 1e-9
+    R = poses[1][:3, :3]
+    assert np.abs(R @ R.T - np.eye(3)).max() < 1e-12 and abs(np.linalg.det(R) - 1) < 1e-12
+    assert np.array_equal(poses[1][3], [0, 0, 0, 1])
+    errors = {0: [], 4: []}
+    for a in errors:
+        tr = Tracker(t, CAM, TrackerConfig(average_last=a))
+        tr.reset(img, T)
+        for s in range(8):
+            start = _perturb(T, np.random.default_rng(100 + s))
+            errors[a].append(pose_errors(tr.iterate(img, start, range(7), average=a)[0], T)[1])
+    assert np.mean(errors[4]) < 0.8 * np.mean(errors[0]), errors  # measured 0.145 against 0.204 deg
+    for bad in (-1, 8):
+        with pytest.raises(InputError, match="average_last"):
+            TrackerConfig(average_last=bad)

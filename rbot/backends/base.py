@@ -19,6 +19,21 @@ rbot.occlusion.OcclusionMap).
 """
 from __future__ import annotations
 
+import numpy as np
+
+
+def mean_pose(total, k: int):
+    """The mean of k poses a few degrees apart from their sum `total` (4x4): translations averaged,
+    the rotation the chordal mean (the mean matrix, within 1e-3 of a rotation, made one by two
+    Newton steps of the polar decomposition; to 1e-12 for poses within 10 deg)."""
+    T = total / k
+    R = T[:3, :3]
+    for _ in range(2):
+        R = 1.5 * R - 0.5 * R @ R.T @ R
+    T[:3, :3] = R
+    T[3] = (0.0, 0.0, 0.0, 1.0)
+    return T
+
 
 class Backend:
     name = ""
@@ -83,13 +98,21 @@ class Backend:
             timers.toc("optimisation", t0)
         return T, n
 
-    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
+    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True,
+                   average=0):
         """The correspondence iterations `iterations` (indices) of one frame from pose T; (T, n_steps).
         fused=False asks for the per-iteration path even where a backend has a fused one (the two
-        agree to round-off). The pose prior, if any, pulls towards the T given here."""
+        agree to round-off). The pose prior, if any, pulls towards the T given here. With average
+        > 1, T is the mean of the poses after the last `average` iterations (mean_pose)."""
         n_steps = 0
         T_prior = T.copy()
-        for i in iterations:
+        iterations = list(iterations)
+        total = np.zeros((4, 4))
+        for q, i in enumerate(iterations):
             T, n = self.correspondence_iteration(method, histograms, frame, T, i, occlusion, timers, T_prior)
             n_steps += n
+            if q >= len(iterations) - average:
+                total += T
+        if average > 1 and iterations:
+            return mean_pose(total, min(average, len(iterations))), n_steps
         return T, n_steps

@@ -6,7 +6,7 @@ import numpy as np
 from .. import _kernels
 from ..correspondence import Lines
 from ..occlusion import OcclusionMap
-from .base import Backend
+from .base import Backend, mean_pose
 from .numpy_ref import valid_projection
 
 
@@ -124,13 +124,14 @@ class CompiledBackend(Backend):
         _kernels.rasterise_depth(vertices, faces, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),
                                  cam.fx, cam.fy, cam.cx, cam.cy, int(step), out, bool(front_only))
 
-    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
+    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True,
+                   average=0):
         """One fused compiled call for a contiguous range of iterations when there is no timing and
         no occlusion, or occlusion by a depth image (rbot.occlusion.OcclusionMap)."""
         if (not fused or (occlusion is not None and not isinstance(occlusion, OcclusionMap))
                 or (timers is not None and timers.enabled)
                 or not isinstance(iterations, range) or iterations.step != 1 or iterations.start < 0):
-            return super().iterations(method, histograms, frame, T, iterations, occlusion, timers)
+            return super().iterations(method, histograms, frame, T, iterations, occlusion, timers, average=average)
         cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
         T, n = _kernels.track_iterations(
             frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
@@ -138,5 +139,7 @@ class CompiledBackend(Backend):
             iterations.stop, cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min,
             cfg.min_continuous_distance, method.sds, cfg.n_update_iterations, cfg.n_global_iterations,
             cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines, iterations.start,
-            *_occlusion_args(occlusion), cfg.prior_rotation, cfg.prior_translation)
+            *_occlusion_args(occlusion), cfg.prior_rotation, cfg.prior_translation, int(average))
+        if average > 1 and len(iterations) > 0:
+            T = mean_pose(T, 1)  # the kernel returned the mean matrix
         return T, int(n)
