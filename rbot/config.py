@@ -225,5 +225,4 @@ PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}
 #: frames whose predicted motion is 30 px or more, the restart of frames below 0.85 and, every 5th
 #: frame below 0.9, the search of other rotations at the tracked position.
 TRACK_DEFAULTS = dict(motion_prediction=True, recovery=True, normalised_confidence=True, n_bins=16,
-                      reference_separability=True, fast_motion_px=30.0, restart_threshold=0.85, search_every=5,
-                      average_last=4)
+                      reference_separability=True, fast_motion_px=30.0, restart_threshold=0.85, search_every=5)

@@ -54,6 +54,8 @@ CONFIGS = {
     "defaults without the restart (the fourth session's)": dict(TRACK_DEFAULTS, restart_threshold=0.0, search_every=0),
     "defaults without the search (the fifth session's)": dict(TRACK_DEFAULTS, search_every=0),
     "defaults without the twins (the sixth session's)": dict(TRACK_DEFAULTS, search_twins=False),
+    "defaults + the mean pose of the last 2 iterations": dict(TRACK_DEFAULTS, average_last=2),
+    "defaults + the mean pose of the last 4 iterations": dict(TRACK_DEFAULTS, average_last=4),
     "defaults, prior 500 / 50000": dict(TRACK_DEFAULTS, prior_rotation=500.0, prior_translation=50000.0),
     "defaults, prior 2000 / 200000": dict(TRACK_DEFAULTS, prior_rotation=2000.0, prior_translation=200000.0),
     "defaults, prior 4000 / 400000": dict(TRACK_DEFAULTS, prior_rotation=4000.0, prior_translation=400000.0),
