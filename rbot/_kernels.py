@@ -566,8 +566,8 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
     """Correspondence iterations first..n_corr-1 of one frame for one body: closest view, lines and
     distributions (build_lines), Newton steps (newton_updates). With a depth image of the other
     bodies (occ_depth, rbot.occlusion), lines they cover are dropped in every iteration.
-    Returns (T, steps); with average > 1, T is the element-wise mean of the poses after the last
-    `average` iterations (not a rotation yet: the caller projects it back)."""
+    Returns (T, steps, T_last); with average > 1, T is the element-wise mean of the poses after the
+    last `average` iterations (not a rotation yet: the caller projects it back), T_last the last pose."""
     keep = np.ones(n_lines, dtype=np.bool_)
     occluded = occ_depth.shape[0] > 0
     out_idx = np.empty(n_lines, np.int64)
@@ -614,5 +614,5 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
         steps += n
     if average > 1 and n_corr > first:
         total += T
-        return total / min(average, n_corr - first), steps
-    return T, steps
+        return total / min(average, n_corr - first), steps, T
+    return T, steps, T

@@ -32,8 +32,7 @@ class TrackerConfig:
     motion_prediction: start each frame from a constant-velocity prediction (rbot.motion) instead of
         the given pose; the velocity is damped by the last confidence and cleared by reset().
     prediction_gain: fraction of the last inter-frame motion that is predicted.
-    recovery: when a frame is lost, search hypotheses around the last good pose (and do not update
-        the colour model with a lost pose).
+    recovery: when a frame is lost, search hypotheses around its last good pose (no colour update).
     recovery_max_hypotheses: bound on the hypotheses tried per lost frame (each costs ~3/7 of a frame).
     normalised_confidence: divide the confidence by the contrast the colour model itself allows
         (ColorHistograms.separability), so that image noise, which lowers both, does not read as loss.
@@ -46,8 +45,7 @@ class TrackerConfig:
         hypotheses around its own pose, one taken if 0.05 higher (LocalSearch.second_opinion); 0: off.
     restart_threshold: with motion_prediction, a frame less confident than this is tracked again from
         the pose given, the more confident of the two kept (rbot.recovery.restart); 0: off.
-    restart_drop: also restart a frame whose confidence fell by more than this from the previous
-        frame's (rbot.recovery.doubtful); 0: off.
+    restart_drop: also restart a frame whose confidence fell by more than this (rbot.recovery.doubtful).
     search_every / search_below: with motion_prediction, on every search_every-th frame (0: never)
         that ends less confident than search_below, the rotations of a coarse view-sphere grid are
         tried at the tracked position, one taken if it scores 0.05 higher (rbot.recovery.search_here).
@@ -63,8 +61,8 @@ class TrackerConfig:
     prior_rotation (per rad^2) / prior_translation (per m^2): a quadratic pull of every Newton step
         towards the frame's starting pose (the prediction), so that directions the image cannot tell
         apart (a cylinder seen side-on tilts either way alike) follow the motion; 0 turns it off.
-    average_last: a frame's pose is the mean of the poses after its last `average_last` iterations
-        (rbot.backends.base.mean_pose: at the finest scale each still moves it 1-2 deg); 0, 1: off.
+    average_last / average_min_confidence: a frame's pose is the mean of the poses after its last
+        `average_last` iterations where it scores >= average_min_confidence (rbot.averaging); 0, 1: off.
     correction_frames: recent frames kept (a copy each, ~1 MB at 640 x 512) for late corrections: one
         for a kept frame can re-track the frames since from the corrected pose (rbot.corrections).
     """
@@ -113,6 +111,7 @@ class TrackerConfig:
     fast_motion_scales: tuple = (9, 7, 5, 2, 1)
     fast_motion_iterations: int = 12
     average_last: int = 0
+    average_min_confidence: float = 0.9
 
     def __post_init__(self):
         def need(cond, msg):
@@ -165,7 +164,8 @@ class TrackerConfig:
              "n_global_iterations must be in 0..n_update_iterations")
         need(self.learning_rate >= 0, "learning_rate must be >= 0")
         need(self.tikhonov_rotation >= 0 and self.tikhonov_translation >= 0, "Tikhonov parameters must be >= 0")
-        need(0.0 <= self.lost_threshold <= 1.0, "lost_threshold must be in [0, 1]")
+        need(0.0 <= self.lost_threshold <= 1.0 and 0.0 <= self.average_min_confidence <= 1.0,
+             "lost_threshold and average_min_confidence must be in [0, 1]")
         need(self.occlusion_dilation_px >= 0, "occlusion_dilation_px must be >= 0")
         need(0.0 <= self.prediction_gain <= 2.0, "prediction_gain must be in [0, 2]")
         need(self.recovery_max_hypotheses >= 1, "recovery_max_hypotheses must be an integer >= 1")

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .averaging import iterate_and_evaluate
 from .errors import InputError
 from .geometry import check_pose, invert, rotation_angle
 
@@ -223,10 +224,14 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
         if not last and (h.index - j) % CATCH_UP_STEP:
             continue  # every CATCH_UP_STEP-th kept frame, counted back from the current one
         start = _predict(h, j, i, T, T_prev, follow)
-        T_new = tracker.iterate(frame, start, range(cfg.n_corr_iterations if last else
-                                                    min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
-                                method=final_method if last else light,
-                                average=cfg.average_last if last else 0)[0]  # the current frame as track() does it
+        if last and cfg.average_last > 1:  # the current frame as track() ends it (rbot.averaging)
+            T_new = iterate_and_evaluate(tracker, frame, start, start, final_method)[1]
+            if T_new is None:
+                return None
+        else:
+            T_new = tracker.iterate(frame, start, range(cfg.n_corr_iterations if last else
+                                                        min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
+                                    method=final_method if last else light)[0]
         T_prev, T, i = T, T_new, j
         poses[j] = T
     (r, final), (r_re, _) = (tracker.evaluate(frames[-1], P, P, 0) for P in (T, reapplied))

@@ -15,6 +15,7 @@ import numpy as np
 from .camera import Intrinsics
 from .config import TrackerConfig
 from .errors import InputError
+from .averaging import iterate_and_evaluate
 from .geometry import check_pose
 from .occlusion import OcclusionMap, front_faces_suffice, grid_shape
 from .recovery import look_again
@@ -188,9 +189,7 @@ class MultiTracker:
             tr = self.trackers[k]
             tr.occlusion = maps[k]
             method = tr.method.for_frame(T0[k], start[k])
-            T, n = tr.iterate(frame, start[k], range(method.config.n_corr_iterations), method=method,
-                             average=tr.config.average_last)
-            results[k], T_final = tr.evaluate(frame, T0[k], T, n)
+            results[k], T_final = iterate_and_evaluate(tr, frame, T0[k], start[k], method)
             if start[k] is not T0[k]:  # as Tracker does
                 results[k], T_final = look_again(tr, frame, T0[k], start[k], results[k], T_final)
             if T_final is not None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .averaging import iterate_and_evaluate
 from .geometry import exp_so3
 
 DOUBT_MARGIN = 0.05  # how much more confident a second opinion must be than the doubtful pose
@@ -155,8 +156,8 @@ def restart(tracker, frame, T_given, T_start, result, T_final):
     if np.array_equal(T_start, T_given) or (
             cfg.restart_min_px > 0 and tracker.method.image_motion_px(T_given, T_start) < cfg.restart_min_px):
         return result, T_final
-    T, n = tracker.iterate(frame, T_given, range(cfg.n_corr_iterations), average=cfg.average_last)
-    r, p = tracker.evaluate(frame, T_given, T, result.n_iterations + n)
+    r, p = iterate_and_evaluate(tracker, frame, T_given, T_given, tracker.method)
+    r.n_iterations += result.n_iterations
     if p is None or r.confidence <= result.confidence:
         result.n_iterations = r.n_iterations
         return result, T_final

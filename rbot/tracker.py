@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .averaging import iterate_and_evaluate
 from .backends import make_backend, numba_available  # noqa: F401  (numba_available: public helper)
 from .camera import Intrinsics
 from .config import PRESETS, TrackerConfig  # noqa: F401  (PRESETS re-exported)
@@ -141,8 +142,7 @@ class Tracker:
         if not self._colour_model_ready(frame, start):                         # initialise the colour model
             return self._remember(TrackResult(T_given, 0, 0.0, True, 0), refine, frame)
         method = self.method.for_frame(T_given, start)                         # a wider basin for fast motion
-        T, n = self.iterate(frame, start, range(method.config.n_corr_iterations), method=method, average=cfg.average_last)
-        result, T_final = self.evaluate(frame, T_given, T, n)                  # confidence, lost
+        result, T_final = iterate_and_evaluate(self, frame, T_given, start, method)  # iterations, confidence
         if predict:                                                           # doubtful: from the given pose,
             result, T_final = look_again(self, frame, T_given, start, result, T_final)  # other rotations
         if cfg.recovery and self._last_good is not None and (result.lost or result.confidence < cfg.doubt_threshold):
@@ -179,7 +179,7 @@ class Tracker:
         self._separability_ref = self.histograms.separability() if self.histograms.initialized else None
 
     def iterate(self, frame, T, iterations, fused: bool = True, method=None, average: int = 0):
-        """Correspondence iterations `iterations` from pose T: (T, Newton steps); average > 1: the mean pose of the last ones."""
+        """Correspondence iterations `iterations` from T: (T, Newton steps); average > 1: (mean, steps, last pose)."""
         return self.backend.iterations(self.method if method is None else method, self.histograms, frame, T,
                                        iterations, self.occlusion, self.timers, fused, average=average)
 

@@ -470,3 +470,31 @@ def test_averaging_the_last_iterations_in_every_path(scene, rng):
     for bad in (-1, 8):
         with pytest.raises(InputError, match="average_last"):
             TrackerConfig(average_last=bad)
+
+
+@requires_render
+def test_the_mean_pose_is_kept_only_where_the_frame_is_confident(scene, rng):
+    """rbot.averaging: the iterations give the mean and the last pose (the last equal to the
+    iterations without averaging); the mean is scored and kept at average_min_confidence or above,
+    else the last pose is scored and kept."""
+    from rbot.averaging import iterate_and_evaluate
+    from rbot.tracker import TrackResult
+
+    _, t, T, img = scene
+    P0 = _perturb(T, rng)
+    plain = Tracker(t, CAM, TrackerConfig())
+    plain.reset(img, T)
+    T_mean, _, T_last = plain.iterate(img, P0, range(7), average=2)
+    assert np.abs(T_last - plain.iterate(img, P0, range(7))[0]).max() < 1e-12
+    assert pose_errors(T_mean, T_last)[1] > 1e-3  # the two differ, so the choice below is seen
+    for threshold, want in ((0.7, T_mean), (0.9, T_last)):
+        tr = Tracker(t, CAM, TrackerConfig(average_last=2, average_min_confidence=threshold))
+        tr.reset(img, T)
+        scored = []
+        tr.evaluate = lambda frame, T_given, P, n: (scored.append(P.copy()),
+                                                    (TrackResult(P, 100, 0.8, False, n), P))[1]
+        result, T_final = iterate_and_evaluate(tr, img, P0, P0, tr.method)
+        assert np.abs(T_final - want).max() < 1e-12 and np.abs(result.T_camera_body - want).max() < 1e-12
+        assert len(scored) == (1 if want is T_mean else 2)
+    with pytest.raises(InputError, match="average_min_confidence"):
+        TrackerConfig(average_min_confidence=1.5)

@@ -103,7 +103,8 @@ class Backend:
         """The correspondence iterations `iterations` (indices) of one frame from pose T; (T, n_steps).
         fused=False asks for the per-iteration path even where a backend has a fused one (the two
         agree to round-off). The pose prior, if any, pulls towards the T given here. With average
-        > 1, T is the mean of the poses after the last `average` iterations (mean_pose)."""
+        > 1: (T, n_steps, T_last), T the mean of the poses after the last `average` iterations
+        (mean_pose), T_last the pose after the last one."""
         n_steps = 0
         T_prior = T.copy()
         iterations = list(iterations)
@@ -113,6 +114,6 @@ class Backend:
             n_steps += n
             if q >= len(iterations) - average:
                 total += T
-        if average > 1 and iterations:
-            return mean_pose(total, min(average, len(iterations))), n_steps
+        if average > 1:
+            return (mean_pose(total, min(average, len(iterations))) if iterations else T), n_steps, T
         return T, n_steps

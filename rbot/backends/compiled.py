@@ -133,13 +133,13 @@ class CompiledBackend(Backend):
                 or not isinstance(iterations, range) or iterations.step != 1 or iterations.start < 0):
             return super().iterations(method, histograms, frame, T, iterations, occlusion, timers, average=average)
         cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
-        T, n = _kernels.track_iterations(
+        T, n, T_last = _kernels.track_iterations(
             frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
             t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, method.scales,
             iterations.stop, cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min,
             cfg.min_continuous_distance, method.sds, cfg.n_update_iterations, cfg.n_global_iterations,
             cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines, iterations.start,
             *_occlusion_args(occlusion), cfg.prior_rotation, cfg.prior_translation, int(average))
-        if average > 1 and len(iterations) > 0:
-            T = mean_pose(T, 1)  # the kernel returned the mean matrix
+        if average > 1:
+            return (mean_pose(T, 1), int(n), T_last) if len(iterations) else (T, int(n), T)
         return T, int(n)
