@@ -586,7 +586,6 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
     for i in range(first, n_corr):
         if i > first and i - 1 >= n_corr - average:
             total += T  # the pose after iteration i - 1
-
         scale = scales[i] if i < scales.shape[0] else scales[scales.shape[0] - 1]
         R = T[:3, :3].copy()
         t = T[:3, 3].copy()

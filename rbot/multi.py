@@ -12,10 +12,10 @@ import math
 
 import numpy as np
 
+from .averaging import iterate_and_evaluate
 from .camera import Intrinsics
 from .config import TrackerConfig
 from .errors import InputError
-from .averaging import iterate_and_evaluate
 from .geometry import check_pose
 from .occlusion import OcclusionMap, front_faces_suffice, grid_shape
 from .recovery import look_again
