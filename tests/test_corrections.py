@@ -56,7 +56,7 @@ def test_correct_applies_reports_and_refuses(scene):
     far = T.copy()
     far[0, 3] += 0.10
     r = tr.correct(far, 2)
-    assert not r.applied and "disagrees with a confident track" in r.reason and r.disagreement_m > 0.08
+    assert not r.applied and "disagrees with a confident track" in r.reason and r.disagreement_m > 0.09
     assert tr.correct(far, 2, force=True).applied
     # future frames, frames older than the history, bad arguments
     assert "future" in tr.correct(T, 9).reason

@@ -21,16 +21,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import polar_step
+
 
 def mean_pose(total, k: int):
     """The mean of k poses a few degrees apart from their sum `total` (4x4): translations averaged,
     the rotation the chordal mean (the mean matrix, within 1e-3 of a rotation, made one by two
-    Newton steps of the polar decomposition; to 1e-12 for poses within 10 deg)."""
-    T = total / k
-    R = T[:3, :3]
-    for _ in range(2):
-        R = 1.5 * R - 0.5 * R @ R.T @ R
-    T[:3, :3] = R
+    Newton steps of the polar decomposition, geometry.polar_step; to 1e-12 for poses within 10 deg)."""
+    T = polar_step(polar_step(total / k))
     T[3] = (0.0, 0.0, 0.0, 1.0)
     return T
 
