@@ -35,7 +35,7 @@ import numpy as np
 
 from .averaging import iterate_and_evaluate
 from .errors import InputError
-from .geometry import check_pose, invert, rotation_angle
+from .geometry import check_pose, invert, polar_step, rotation_angle
 
 HISTORY = 300
 CONFIDENT = 0.8
@@ -218,14 +218,15 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
     follow = (not any(i >= k for i in h.jumps)
               and min((c for i, _, c in h.frames if i > k), default=1.0) >= cfg.lost_threshold)
     poses = {k: T_c}
-    T_prev, T, i = None, T_c, k
+    T_prev, T, i, scored = None, T_c, k, None
     for j, frame in enumerate(frames, k + 1):
         last = j == h.index  # the current frame: all iterations, CATCH_UP_FINAL_LINES lines
         if not last and (h.index - j) % CATCH_UP_STEP:
             continue  # every CATCH_UP_STEP-th kept frame, counted back from the current one
         start = _predict(h, j, i, T, T_prev, follow)
         if last and cfg.average_last > 1:  # the current frame as track() ends it (rbot.averaging)
-            T_new = iterate_and_evaluate(tracker, frame, start, start, final_method)[1]
+            scored = iterate_and_evaluate(tracker, frame, start, start, final_method)  # scored once, here
+            T_new = scored[1]
             if T_new is None:
                 return None
         else:
@@ -234,7 +235,8 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
                                     method=final_method if last else light)[0]
         T_prev, T, i = T, T_new, j
         poses[j] = T
-    (r, final), (r_re, _) = (tracker.evaluate(frames[-1], P, P, 0) for P in (T, reapplied))
+    r, final = scored or tracker.evaluate(frames[-1], T, T, 0)
+    r_re = tracker.evaluate(frames[-1], reapplied, reapplied, 0)[0]
     if final is None:
         return None
     live = tracker.evaluate(frames[-1], T_now, T_now, 0)[0].confidence if with_live else float("nan")
@@ -252,11 +254,8 @@ def _between(poses: dict) -> dict:
         for j in range(a + 1, b):
             s = (j - a) / (b - a)
             T = (1 - s) * poses[a] + s * poses[b]
-            R = T[:3, :3]
             for _ in range(3):  # Newton steps of the polar decomposition: geometry.orthonormalize's SVD
-                # made a re-tracking correction 0.2 ms slower in paired runs (11 against 9 us alone)
-                R = 1.5 * R - 0.5 * R @ R.T @ R
-            T[:3, :3] = R
+                T = polar_step(T)  # made a re-tracking correction 0.2 ms slower in paired runs
             out[j] = T
     return out
 
