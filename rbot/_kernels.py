@@ -562,10 +562,11 @@ def rasterise_depth(vertices, faces, R, t, fx, fy, cx, cy, step, out, front_only
 def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
                      fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
                      sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first=0,
-                     occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0, prior_r=0.0, prior_t=0.0, average=0):
+                     occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0, prior_r=0.0, prior_t=0.0, average=0, global_from=1 << 30):
     """Correspondence iterations first..n_corr-1 of one frame for one body: closest view, lines and
-    distributions (build_lines), Newton steps (newton_updates). With a depth image of the other
-    bodies (occ_depth, rbot.occlusion), lines they cover are dropped in every iteration.
+    distributions (build_lines), Newton steps (newton_updates; from iteration global_from on only the
+    n_global ones). With a depth image of the other bodies (occ_depth, rbot.occlusion), lines they
+    cover are dropped in every iteration.
     Returns (T, steps, T_last); with average > 1, T is the element-wise mean of the poses after the
     last `average` iterations (not a rotation yet: the caller projects it back), T_last the last pose."""
     keep = np.ones(n_lines, dtype=np.bool_)
@@ -608,8 +609,8 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
             for q in range(count):
                 weight[q] = 1.0
         T, n = newton_updates(T, centers[v, :n_lines], out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var,
-                              out_prob, count, weight, fx, fy, cx, cy, n_update, n_global, learning_rate, lam_r,
-                              lam_t, min_valid, T_prior, prior_r, prior_t)
+                              out_prob, count, weight, fx, fy, cx, cy, n_global if i >= global_from else n_update,
+                              n_global, learning_rate, lam_r, lam_t, min_valid, T_prior, prior_r, prior_t)
         steps += n
     if average > 1 and n_corr > first:
         total += T

@@ -34,8 +34,8 @@ class TrackerConfig:
     prediction_gain: fraction of the last inter-frame motion that is predicted.
     recovery: when a frame is lost, search hypotheses around its last good pose (no colour update).
     recovery_max_hypotheses: bound on the hypotheses tried per lost frame (each costs ~3/7 of a frame).
-    normalised_confidence: divide the confidence by the contrast the colour model itself allows
-        (ColorHistograms.separability), so that image noise, which lowers both, does not read as loss.
+    normalised_confidence: divide the confidence by the colour model's own contrast
+        (ColorHistograms.separability): image noise, which lowers both, does not read as loss.
     reference_separability: with normalised_confidence, divide by the separability the colour model had
         when initialised (reset or first frame): noise still cancels, a contaminated model hides no loss.
     global_search: with recovery, when the local search has failed, search the whole image: regions
@@ -43,28 +43,25 @@ class TrackerConfig:
     global_min_confidence: what a global-search candidate needs to be tried on the next frame.
     doubt_threshold: with recovery, a frame not lost but less confident than this gets the recovery
         hypotheses around its own pose, one taken if 0.05 higher (LocalSearch.second_opinion); 0: off.
-    restart_threshold: with motion_prediction, a frame less confident than this is tracked again from
-        the pose given, the more confident of the two kept (rbot.recovery.restart); 0: off.
+    restart_threshold: with motion_prediction, a frame below this is tracked again from the pose
+        given, the more confident of the two kept (rbot.recovery.restart); 0: off.
     restart_drop: also restart a frame whose confidence fell by more than this (rbot.recovery.doubtful).
-    search_every / search_below: with motion_prediction, on every search_every-th frame (0: never)
-        that ends less confident than search_below, the rotations of a coarse view-sphere grid are
-        tried at the tracked position, one taken if it scores 0.05 higher (rbot.recovery.search_here).
+    search_every / search_below: with motion_prediction, every search_every-th frame (0: never) below
+        search_below tries a coarse view-sphere grid of rotations there (rbot.recovery.search_here).
     search_twins: with search_every, the best pose's silhouette twins (rbot.twins: a mug upside down) that
         score within 0.02 of it count as as good and the one nearest the track wins; False: the best.
     restart_min_px: restart only when the prediction moved the body's image by at least this much
         (rbot.motion.image_motion_px); 0 (default): always (5 px lost 8 points: docs/results.md).
     fast_motion_px: with motion_prediction, a frame whose predicted motion moves the body's image by
-        at least this many pixels (the projected origin's shift plus the rotation angle x the body's
-        radius, in px at its depth) is tracked with fast_motion_scales and fast_motion_iterations:
-        a wider basin only where the motion is large; 0 turns it off.
+        this many px or more (rbot.motion.image_motion_px) is tracked with fast_motion_scales and
+        fast_motion_iterations: a wider basin only where the motion is large; 0 turns it off.
     fast_motion_scales / fast_motion_iterations: the scales and correspondence iterations of such a frame.
     prior_rotation (per rad^2) / prior_translation (per m^2): a quadratic pull of every Newton step
-        towards the frame's starting pose (the prediction), so that directions the image cannot tell
-        apart (a cylinder seen side-on tilts either way alike) follow the motion; 0 turns it off.
+        towards the frame's start (the prediction), for directions the image cannot tell apart; 0: off.
+    global_only_last: the last this many iterations take only the global Newton steps; 0: off.
     average_last / average_min_confidence: a frame's pose is the mean of the poses after its last
         `average_last` iterations where it scores >= average_min_confidence (rbot.averaging); 0, 1: off.
-    correction_frames: recent frames kept (a copy each, ~1 MB at 640 x 512) for late corrections: one
-        for a kept frame can re-track the frames since from the corrected pose (rbot.corrections).
+    correction_frames: recent frames kept (~1 MB each at 640 x 512) to re-track from a late correction.
     """
 
     n_lines: int = 200
@@ -110,6 +107,7 @@ class TrackerConfig:
     prior_translation: float = 0.0
     fast_motion_scales: tuple = (9, 7, 5, 2, 1)
     fast_motion_iterations: int = 12
+    global_only_last: int = 0
     average_last: int = 0
     average_min_confidence: float = 0.9
 
@@ -160,6 +158,8 @@ class TrackerConfig:
         need(self.n_corr_iterations >= 1 and self.n_update_iterations >= 1, "iteration counts must be >= 1")
         most = min(self.n_corr_iterations, self.fast_motion_iterations)
         need(0 <= self.average_last <= most, f"average_last must be in 0..{most} (iterations), got {self.average_last}")
+        need(0 <= self.global_only_last <= most, f"global_only_last must be in 0..{most}, got {self.global_only_last}")
+        need(self.global_only_last == 0 or self.n_global_iterations, "global_only_last needs n_global_iterations >= 1")
         need(0 <= self.n_global_iterations <= self.n_update_iterations,
              "n_global_iterations must be in 0..n_update_iterations")
         need(self.learning_rate >= 0, "learning_rate must be >= 0")

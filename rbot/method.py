@@ -31,6 +31,8 @@ class Method:
         self.var_min = min_variance(config.function_amplitude, config.function_slope)
         self.scales = np.asarray(config.scales, dtype=np.int64)
         self.sds = np.asarray(config.standard_deviations, dtype=np.float64)
+        # the first correspondence iteration with the global Newton steps only (TrackerConfig.global_only_last)
+        self.global_from = config.n_corr_iterations - config.global_only_last if config.global_only_last else 1 << 30
         self._fewer = {}  # n -> this method on n lines (with_lines); "fast" -> fast_motion()
         if config.search_every and config.search_twins:  # found now (5-50 ms, once per mesh), not in a tracked frame
             from .twins import silhouette_twins
@@ -69,6 +71,11 @@ class Method:
         """How far (px) this body's image moves from pose T_from to T_to (rbot.motion.image_motion_px
         with half the template diameter as radius)."""
         return image_motion_px(T_from, T_to, 0.5 * self.templates.diameter, self.intrinsics)
+
+    def n_update(self, i: int) -> int:
+        """Newton steps of correspondence iteration i: all n_update_iterations, or only the global
+        ones from global_from on."""
+        return self.config.n_global_iterations if i >= self.global_from else self.config.n_update_iterations
 
     def line_weights(self, lines, i: int) -> np.ndarray:
         """(M,) weight of each line in correspondence iteration i: 1 (SRT3D), or ICG's

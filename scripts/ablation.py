@@ -59,6 +59,8 @@ CONFIGS = {
                                                                average_min_confidence=0.0),
     "defaults + the mean of the last 4 iterations ungated": dict(TRACK_DEFAULTS, average_last=4,
                                                               average_min_confidence=0.0),
+    "defaults + the global Newton step only in the last iteration": dict(TRACK_DEFAULTS, global_only_last=1),
+    "defaults + the global Newton step only in the last 2 iterations": dict(TRACK_DEFAULTS, global_only_last=2),
     "defaults, prior 500 / 50000": dict(TRACK_DEFAULTS, prior_rotation=500.0, prior_translation=50000.0),
     "defaults, prior 2000 / 200000": dict(TRACK_DEFAULTS, prior_rotation=2000.0, prior_translation=200000.0),
     "defaults, prior 4000 / 400000": dict(TRACK_DEFAULTS, prior_rotation=4000.0, prior_translation=400000.0),

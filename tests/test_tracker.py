@@ -473,6 +473,41 @@ def test_averaging_the_last_iterations_in_every_path(scene, rng):
 
 
 @requires_render
+def test_global_steps_only_in_the_last_iterations(scene, rng):
+    """global_only_last: the fused compiled loop, the per-iteration path and the numpy reference take
+    the same steps (the global Newton step only in the last iterations: one step each there, not
+    two); it equals a learning rate of 0 there, and on perturbed starts ends nearer the truth."""
+    _, t, T, img = scene
+    P0 = _perturb(T, rng)
+    poses, steps = [], []
+    for backend, fused in (("numpy", True), ("numba", True), ("numba", False)):
+        tr = Tracker(t, CAM, TrackerConfig(global_only_last=2), backend=backend)
+        tr.reset(img, T)
+        P, n = tr.iterate(img, P0, range(7), fused=fused)
+        poses.append(P)
+        steps.append(n)
+    assert np.abs(poses[0] - poses[1]).max() < 1e-9 and np.abs(poses[1] - poses[2]).max() < 1e-9
+    assert steps == [12, 12, 12]  # 5 iterations x 2 steps + 2 x 1
+    tr = Tracker(t, CAM, TrackerConfig())
+    tr.reset(img, T)
+    P, _ = tr.iterate(img, P0, range(5))
+    lr0 = Tracker(t, CAM, TrackerConfig(learning_rate=0.0))
+    lr0.reset(img, T)
+    P, _ = lr0.iterate(img, P, range(5, 7))  # the local step of learning rate 0 moves nothing
+    assert np.abs(P - poses[1]).max() < 1e-9
+    errors = {0: [], 2: []}
+    for k in errors:
+        tr = Tracker(t, CAM, TrackerConfig(global_only_last=k))
+        tr.reset(img, T)
+        for s in range(8):
+            errors[k].append(pose_errors(tr.iterate(img, _perturb(T, np.random.default_rng(100 + s)), range(7))[0], T)[1])
+    assert np.mean(errors[2]) < 0.8 * np.mean(errors[0]), errors
+    for bad in ({"global_only_last": -1}, {"global_only_last": 8}, {"global_only_last": 1, "n_global_iterations": 0}):
+        with pytest.raises(InputError, match="global_only_last"):
+            TrackerConfig(**bad)
+
+
+@requires_render
 def test_the_mean_pose_is_kept_only_where_the_frame_is_confident(scene, rng):
     """rbot.averaging: the iterations give the mean and the last pose (the last equal to the
     iterations without averaging); the mean is scored and kept at average_min_confidence or above,

@@ -84,7 +84,7 @@ class CompiledBackend(Backend):
         return _kernels.newton_updates(
             T, lines.points_body, idx, lines.center, lines.normal, lines.k, lines.delta_r, lines.mean,
             lines.variance, lines.prob, len(lines), weight, cam.fx, cam.fy, cam.cx, cam.cy,
-            cfg.n_update_iterations, cfg.n_global_iterations, cfg.learning_rate, cfg.tikhonov_rotation,
+            method.n_update(i), cfg.n_global_iterations, cfg.learning_rate, cfg.tikhonov_rotation,
             cfg.tikhonov_translation, cfg.min_valid_lines, T if T_prior is None else np.ascontiguousarray(T_prior),
             cfg.prior_rotation if T_prior is not None else 0.0, cfg.prior_translation if T_prior is not None else 0.0)
 
@@ -139,7 +139,7 @@ class CompiledBackend(Backend):
             iterations.stop, cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min,
             cfg.min_continuous_distance, method.sds, cfg.n_update_iterations, cfg.n_global_iterations,
             cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines, iterations.start,
-            *_occlusion_args(occlusion), cfg.prior_rotation, cfg.prior_translation, int(average))
+            *_occlusion_args(occlusion), cfg.prior_rotation, cfg.prior_translation, int(average), method.global_from)
         if average > 1:
             return (mean_pose(T, 1), int(n), T_last) if len(iterations) else (T, int(n), T)
         return T, int(n)

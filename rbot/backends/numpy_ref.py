@@ -59,7 +59,7 @@ class NumpyBackend(Backend):
         prior = T_prior is not None and (cfg.prior_rotation > 0 or cfg.prior_translation > 0)
         weight = method.line_weights(lines, i)
         n = 0
-        for j in range(cfg.n_update_iterations):
+        for j in range(method.n_update(i)):
             delta, J = residuals_and_jacobian(lines, T, cam.fx, cam.fy, cam.cx, cam.cy)
             if j < cfg.n_global_iterations:
                 dl = (lines.mean - delta) / lines.variance
