@@ -61,6 +61,16 @@ def test_track_a_rendered_mp4(tmp_path):
     errs = [pose_errors(np.array(r["T_camera_body"]), T) for r, T in zip(rows, poses)]
     assert sum(e[0] < 0.05 and e[1] < 5 for e in errs) >= 10
     assert (tmp_path / "overlay.mp4").stat().st_size > 1000
+    # --set: a TrackerConfig field on top of the defaults reaches the tracker (other poses, as good)
+    rc = main(["track", str(tmp_path / "seq.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
+               str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "init.json"), "--out", str(tmp_path / "set"),
+               "--n-divides", "3", "--quiet", "--set", "global_only_last=1"])
+    assert rc == 0
+    other = [json.loads(line) for line in (tmp_path / "set" / "poses.jsonl").read_text().splitlines()]
+    moved = [np.abs(np.array(a["T_camera_body"]) - np.array(b["T_camera_body"])).max() for a, b in zip(rows[1:], other[1:])]
+    assert len(other) == 12 and max(moved) > 1e-6
+    errs = [pose_errors(np.array(r["T_camera_body"]), T) for r, T in zip(other, poses)]
+    assert sum(e[0] < 0.05 and e[1] < 5 for e in errs) >= 10
 
 
 def test_track_errors(tmp_path, capsys):
@@ -68,6 +78,11 @@ def test_track_errors(tmp_path, capsys):
     rc = main(["track", str(tmp_path / "none.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
                str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "a.json"), "--init-pose", str(tmp_path / "b.json")])
     assert rc == 1 and "one pose per mesh" in capsys.readouterr().err
+    for bad, says in (("no_such_field=1", "TrackerConfig field"), ("global_only_last=9", "global_only_last")):
+        rc = main(["track", str(tmp_path / "none.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
+                   str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "a.json"), "--set", bad,
+                   "--out", str(tmp_path / "out")])
+        assert rc == 1 and says in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
 @requires_render

@@ -39,6 +39,8 @@ def add_parser(sub):
                         "histogram bins (default: rbot's measured best, see docs/results.md)")
     p.add_argument("--global-search", action="store_true",
                    help="experimental: when the local search fails, look for the body anywhere in the image")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="any TrackerConfig field on top of the above, e.g. --set global_only_last=1 (repeatable)")
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--n-divides", type=int, default=4, help="template views: 10 * 4^n + 2 (cached on disk)")
     p.add_argument("--quiet", action="store_true")
@@ -158,6 +160,7 @@ def run(args) -> int:
     from ..templates import TemplateConfig, cached_templates
     from ..config import PRESETS, TRACK_DEFAULTS
     from ..multi import MultiTracker
+    from .evaluate import parse_settings
     from ..tracker import Tracker
 
     # 1. every argument and path, before any work
@@ -185,6 +188,7 @@ def run(args) -> int:
         raise InputError("give either a video file / image folder or --camera-index, not both")
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError(f"--max-frames must be >= 1, got {args.max_frames}")
+    settings = parse_settings(args.set)
     if args.source is not None and not Path(args.source).exists():
         raise InputError(f"no such video file or image folder: {args.source}")
     inputs = [args.source, args.camera, *args.mesh, *(args.init_pose or []), args.detections]
@@ -212,7 +216,7 @@ def run(args) -> int:
     delays = [at - det[1] for at, dets in detections.items() for det in dets if det[0] == "pose"]
     if delays:  # keep the frames a late correction may need to re-track from (rbot.corrections)
         overrides["correction_frames"] = min(max(delays) + 1, MAX_CORRECTION_FRAMES)
-    cfg = PRESETS[args.preset](**overrides)
+    cfg = PRESETS[args.preset](**{**overrides, **settings})
     tcfg = TemplateConfig(n_divides=args.n_divides)
     source = FrameSource(args.source, args.camera_index)
 
