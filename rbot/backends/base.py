@@ -5,7 +5,7 @@ A backend provides
         valid correspondence lines at pose T (closest view, or `view`), their contour-location
         distributions; occlusion(center (M, 2), Xc (M, 3)) -> keep mask, or None
     newton_steps(method, lines, T, i, T_prior=None) -> (T, n_steps)
-        the n_update_iterations Tikhonov-damped Newton steps of correspondence iteration i
+        the Tikhonov-damped Newton steps of correspondence iteration i (method.n_update(i) of them)
     confidence(lines) -> float in [0, 1]
         mean inside/outside contrast of the segment probabilities (lines built at the scored pose)
     update_colour_model(method, histograms, frame, T) -> bool
