@@ -254,9 +254,9 @@ def _between(poses: dict) -> dict:
         for j in range(a + 1, b):
             s = (j - a) / (b - a)
             T = (1 - s) * poses[a] + s * poses[b]
-            for _ in range(3):  # Newton steps of the polar decomposition: geometry.orthonormalize's SVD
-                T = polar_step(T)  # made a re-tracking correction 0.2 ms slower in paired runs
-            out[j] = T
+            # three Newton steps of the polar decomposition: geometry.orthonormalize's SVD made a
+            # re-tracking correction 0.2 ms slower in paired runs
+            out[j] = polar_step(T, 3)
     return out
 
 

@@ -206,10 +206,12 @@ def orthonormalize(R: np.ndarray) -> np.ndarray:
     return Q
 
 
-def polar_step(T: np.ndarray) -> np.ndarray:
-    """Copy of the 4x4 pose T with one Newton step of the polar decomposition on its rotation
+def polar_step(T: np.ndarray, steps: int = 1) -> np.ndarray:
+    """Copy of the 4x4 pose T with `steps` Newton steps of the polar decomposition on its rotation
     (R <- 1.5 R - 0.5 R R^T R): removes round-off drift near a rotation without orthonormalize's SVD."""
     T = T.copy()
     R = T[:3, :3]
-    T[:3, :3] = 1.5 * R - 0.5 * R @ R.T @ R
+    for _ in range(steps):
+        R = 1.5 * R - 0.5 * R @ R.T @ R
+    T[:3, :3] = R
     return T

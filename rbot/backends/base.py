@@ -28,7 +28,7 @@ def mean_pose(total, k: int):
     """The mean of k poses a few degrees apart from their sum `total` (4x4): translations averaged,
     the rotation the chordal mean (the mean matrix, within 1e-3 of a rotation, made one by two
     Newton steps of the polar decomposition, geometry.polar_step; to 1e-12 for poses within 10 deg)."""
-    T = polar_step(polar_step(total / k))
+    T = polar_step(total / k, 2)
     T[3] = (0.0, 0.0, 0.0, 1.0)
     return T
 
