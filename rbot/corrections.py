@@ -224,21 +224,18 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
         if not last and (h.index - j) % CATCH_UP_STEP:
             continue  # every CATCH_UP_STEP-th kept frame, counted back from the current one
         start = _predict(h, j, i, T, T_prev, follow)
-        if last and cfg.average_last > 1:  # the current frame as track() ends it (rbot.averaging)
-            scored = iterate_and_evaluate(tracker, frame, start, start, final_method)  # scored once, here
+        if last:  # the current frame as track() ends it (rbot.averaging), scored there
+            scored = iterate_and_evaluate(tracker, frame, start, start, final_method)
             T_new = scored[1]
             if T_new is None:
                 return None
         else:
-            T_new = tracker.iterate(frame, start, range(cfg.n_corr_iterations if last else
-                                                        min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
-                                    method=final_method if last else light)[0]
+            T_new = tracker.iterate(frame, start, range(min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
+                                    method=light)[0]
         T_prev, T, i = T, T_new, j
         poses[j] = T
-    r, final = scored or tracker.evaluate(frames[-1], T, T, 0)
+    r, final = scored
     r_re = tracker.evaluate(frames[-1], reapplied, reapplied, 0)[0]
-    if final is None:
-        return None
     live = tracker.evaluate(frames[-1], T_now, T_now, 0)[0].confidence if with_live else float("nan")
     poses[h.index] = final
     return _Retracked(_between(poses), r.confidence, r_re.confidence, live)
