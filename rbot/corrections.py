@@ -103,13 +103,32 @@ class PoseHistory:
         want = range(k + 1, self.index + 1)
         return [got[i] for i in want] if all(i in got for i in want) else None
 
+    def confidences_since(self, k: int) -> list:
+        """The confidences of the frames after k, newest first (walked from the end: a correction
+        is for a recent frame, and the history holds HISTORY of them)."""
+        out = []
+        for i, _, c in reversed(self.frames):
+            if i <= k:
+                break
+            out.append(c)
+        return out
+
     def shift(self, k: int, D: np.ndarray) -> None:
         """Left-multiply the poses of frames >= k by D (a correction)."""
-        self.frames = deque(((i, D @ T if i >= k else T, c) for i, T, c in self.frames), maxlen=self.frames.maxlen)
+        for n in range(len(self.frames) - 1, -1, -1):
+            i, T, c = self.frames[n]
+            if i < k:
+                break
+            self.frames[n] = (i, D @ T, c)
 
     def replace(self, poses: dict) -> None:
         """Set the poses of the frames in `poses` (index -> T), keeping their confidences."""
-        self.frames = deque(((i, poses.get(i, T), c) for i, T, c in self.frames), maxlen=self.frames.maxlen)
+        for n in range(len(self.frames) - 1, -1, -1):
+            i, _, c = self.frames[n]
+            if i < min(poses):
+                break
+            if i in poses:
+                self.frames[n] = (i, poses[i], c)
 
 
 def history_for(method) -> PoseHistory:
@@ -168,7 +187,7 @@ def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> Co
     D = T_c @ invert(T_k)
     # a track that agreed with the correction at k and was not lost since moved as the body did:
     # its motion is kept as it is; any other is re-tracked from the correction when the frames are kept
-    since = [c for i, _, c in h.frames if i > frame_index]
+    since = h.confidences_since(int(frame_index))
     trusted = (min(since, default=1.0) >= tracker.config.lost_threshold
                and d_m <= TRUSTED_M and d_deg <= TRUSTED_DEG)
     rt = None if trusted else _retrack(tracker, T_c, int(frame_index), T_now, D @ T_now, with_live=disagrees)
@@ -216,7 +235,7 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
     cfg = tracker.config
     light, final_method = (tracker.method.with_lines(n) for n in (CATCH_UP_LINES, CATCH_UP_FINAL_LINES))
     follow = (not any(i >= k for i in h.jumps)
-              and min((c for i, _, c in h.frames if i > k), default=1.0) >= cfg.lost_threshold)
+              and min(h.confidences_since(k), default=1.0) >= cfg.lost_threshold)
     poses = {k: T_c}
     T_prev, T, i, scored = None, T_c, k, None
     for j, frame in enumerate(frames, k + 1):

@@ -27,11 +27,20 @@ def test_history_keeps_the_motion_since_the_corrected_frame():
     assert h.index == 7 and [i for i, _, _ in h.frames] == [3, 4, 5, 6, 7] and h.at(2) is None
     T3 = h.at(3)[0]
     Tc = exp_se3(np.array([0.0, 0.0, 0.05, 0.01, 0.0, 0.0])) @ T3  # the truth at frame 3 per the other system
+    T4 = h.at(4)[0]
+    h.shift(4, 2 * np.eye(4))  # frames before k keep their poses, later ones move
+    assert np.array_equal(h.at(3)[0], T3) and np.array_equal(h.at(4)[0], 2 * T4)
+    h.shift(4, 0.5 * np.eye(4))
     h.shift(3, Tc @ np.linalg.inv(T3))
-    assert np.allclose(h.at(3)[0], Tc)
+    assert np.allclose(h.at(3)[0], Tc) and np.allclose(h.at(4)[0], Tc @ np.linalg.inv(T3) @ T4)
     assert np.allclose(np.linalg.inv(h.at(3)[0]) @ h.at(7)[0], np.linalg.inv(T3) @ T)  # same motion 3 -> 7
     h.record(T, 0.5, same_frame=True)  # a refinement replaces the current frame's entry
     assert [i for i, _, _ in h.frames][-1] == 7 and len(h.frames) == 5
+    assert h.confidences_since(4) == [0.5, 0.9, 0.9] and h.confidences_since(7) == [] and len(h.confidences_since(0)) == 5
+    before = [T.copy() for _, T, _ in h.frames]
+    h.replace({5: np.eye(4), 7: 2 * np.eye(4)})  # only the frames given change, confidences kept
+    assert np.array_equal(h.at(5)[0], np.eye(4)) and np.array_equal(h.at(7)[0], 2 * np.eye(4)) and h.at(7)[1] == 0.5
+    assert all(np.array_equal(h.at(i)[0], before[i - 3]) for i in (3, 4, 6)) and h.at(5)[1] == 0.9
 
 
 @requires_render
