@@ -46,7 +46,7 @@ TRUSTED_M, TRUSTED_DEG = 0.01, 5.0  # a confident track this close to a correcti
 VERIFY_MARGIN = 0.05  # a disagreeing correction is applied if re-tracking from it scores this close (or is not lost)
 CATCH_UP_LINES = 32  # lines and iterations per frame when re-tracking kept frames
 CATCH_UP_ITERATIONS = 3
-CATCH_UP_STEP = 2  # re-track every other kept frame, counted back from the current one (1: every one)
+CATCH_UP_STEP = 3  # re-track every third kept frame, counted back from the current one (1: every one)
 CATCH_UP_FINAL_LINES = 100  # the current frame: all iterations with these lines (the next track() refines)
 
 
