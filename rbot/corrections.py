@@ -9,14 +9,15 @@ from it (motion model and last good pose moved with it).
 The motion tracked since k is only as good as that track: when it lost the body in between, T_c
 T_k^-1 T_now is as wrong as the track (a 10-frame-late truth, re-applied to a lost track, left the
 drill 28 cm off). With TrackerConfig.correction_frames > 0 the tracker also keeps copies of its
-last frames; a correction for a kept frame then re-tracks the frames k+1..now from T_c (every
-CATCH_UP_STEP-th of them counted back from the current one, which always is; the correspondence
-iterations from a prediction, the colour model left as it is) and continues from whichever of the
-two current poses, re-tracked or re-applied, the current frame scores higher. The prediction of
-each re-tracked frame is the motion the track made between the two frames (_predict) when the
-track was not lost and no search moved it since k: a track wrong by a rotation the frame cannot
-see (the mug about its axis) still moves as the body does; otherwise the constant velocity of
-the re-tracked poses.
+last frames; a correction for a kept frame then re-tracks from T_c (the correspondence iterations
+from a prediction, the colour model left as it is) and continues from whichever of the two current
+poses, re-tracked or re-applied, the current frame scores higher. When the track was not lost and
+no search moved it since k, it moved as the body did (a track wrong by a rotation the frame cannot
+see, the mug about its axis, still does): only the current frame is re-tracked, from T_c moved by
+the track's motion since k (T_now T_k^-1 T_c, camera frame; _predict), and the frames between get
+T_c moved the same way. Otherwise every CATCH_UP_STEP-th kept frame since k is re-tracked,
+counted back from the current one (which always is), each from the constant velocity of the
+re-tracked poses, and the frames skipped get poses between their neighbours (_between).
 
 A correction that disagrees with a confident track (confidence >= CONFIDENT at frame k) by more
 than MAX_DISAGREEMENT_M or MAX_DISAGREEMENT_DEG is checked on the image: re-tracked from it, the
@@ -240,8 +241,8 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
     T_prev, T, i, scored = None, T_c, k, None
     for j, frame in enumerate(frames, k + 1):
         last = j == h.index  # the current frame: all iterations, CATCH_UP_FINAL_LINES lines
-        if not last and (h.index - j) % CATCH_UP_STEP:
-            continue  # every CATCH_UP_STEP-th kept frame, counted back from the current one
+        if not last and (follow or (h.index - j) % CATCH_UP_STEP):
+            continue  # a followed track: the current frame only; else every CATCH_UP_STEP-th, counted back
         start = _predict(h, j, i, T, T_prev, follow)
         if last:  # the current frame as track() ends it (rbot.averaging), scored there
             scored = iterate_and_evaluate(tracker, frame, start, start, final_method)
@@ -257,6 +258,8 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
     r_re = tracker.evaluate(frames[-1], reapplied, reapplied, 0)[0]
     live = tracker.evaluate(frames[-1], T_now, T_now, 0)[0].confidence if with_live else float("nan")
     poses[h.index] = final
+    if follow:  # the frames between moved as the track did, from the correction
+        poses.update({j: _predict(h, j, k, T_c, None, True) for j in range(k + 1, h.index)})
     return _Retracked(_between(poses), r.confidence, r_re.confidence, live)
 
 

@@ -146,10 +146,47 @@ def test_a_correction_after_a_lost_stretch_is_retracked_over_the_kept_frames(sce
     assert out[0][0].applied and not out[0][0].retracked and (e0_t > 0.05 or e0_r > 5.0)  # outside the RBOT rule
     r, (e_t, e_r) = out[8]
     assert r.applied and r.retracked and e_t < 0.005 and e_r < 2.0
-    # every other frame was re-tracked (6, 4, 2); the ones between are not left at the wrong track's poses
-    for j in (3, 5):
+    # every third frame was re-tracked (6, 3); the ones between are not left at the wrong track's poses
+    for j in (2, 4, 5):
         e_t, e_r = pose_errors(tr.history.at(j)[0], truth[j])
         assert e_t < 0.01 and e_r < 2.0, (j, e_t, e_r)  # the track there was 16 cm off
+
+
+@requires_render
+def test_a_correction_for_a_track_that_followed_the_body_retracks_the_current_frame_only(scene, monkeypatch):
+    """The drill turns 3 deg and moves 4 mm per frame and the tracker follows it; a correction
+    1.5 cm off the truth of frame 1 (beyond TRUSTED_M, so not taken as it is) re-tracks only the
+    current frame, from the correction moved as the track moved since (one call of the
+    iterations, not one per kept frame); the frames between get the correction moved the same way,
+    and the current frame's image brings its pose back to the truth."""
+    import rbot.corrections as C
+    from conftest import render_over_photo
+
+    body, t, T, img = scene
+    step = exp_se3(np.array([0.0, 0.05, 0.02, 0.004, 0.0, 0.0]))
+    truth = [T]
+    for _ in range(6):
+        truth.append(truth[-1] @ step)
+    frames = [img] + [render_over_photo([body], [P]) for P in truth[1:]]
+    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=8))
+    tr.reset(frames[0], truth[0])
+    P = truth[0]
+    for i in range(1, 7):
+        r = tr.track(frames[i], P)
+        P = r.T_camera_body
+        assert not r.lost and pose_errors(P, truth[i])[0] < 0.005
+    Tc = truth[1].copy()
+    Tc[0, 3] += 0.015
+    track = {j: tr.history.at(j)[0].copy() for j in range(1, 7)}
+    calls = []
+    iterate = tr.iterate
+    monkeypatch.setattr(tr, "iterate", lambda *a, **k: calls.append(1) or iterate(*a, **k))
+    r = tr.correct(Tc, 1)
+    assert r.applied and r.retracked and not r.disagreed and len(calls) == 1
+    assert pose_errors(r.T_camera_body, truth[6])[0] < 0.005  # the image undid the correction's 1.5 cm
+    for j in range(2, 6):
+        assert np.allclose(tr.history.at(j)[0], track[j] @ np.linalg.inv(track[1]) @ Tc, atol=1e-12)
+    assert np.allclose(tr.history.at(1)[0], Tc)
 
 
 def _three_frames_and_a_far_correction(scene):
