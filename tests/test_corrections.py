@@ -159,7 +159,6 @@ def test_a_correction_for_a_track_that_followed_the_body_retracks_the_current_fr
     current frame, from the correction moved as the track moved since (one call of the
     iterations, not one per kept frame); the frames between get the correction moved the same way,
     and the current frame's image brings its pose back to the truth."""
-    import rbot.corrections as C
     from conftest import render_over_photo
 
     body, t, T, img = scene
