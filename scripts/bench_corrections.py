@@ -64,7 +64,7 @@ def main():
     ap.add_argument("--frames", type=int, default=None)
     ap.add_argument("--always-retrack", action="store_true",
                     help="no correction is 'trusted' (rbot.corrections.TRUSTED_M / TRUSTED_DEG set to 0): every one "
-                         "re-tracks the kept frames, to time that path on ~100 corrections instead of ~10 (changes the "
+                         "takes the re-tracking path, to time it on ~100 corrections instead of ~10 (changes the "
                          "poses: the shares it prints are not the defaults')")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="a TrackerConfig field on top of the rbot track defaults (repeatable)")

@@ -41,6 +41,8 @@ def test_history_keeps_the_motion_since_the_corrected_frame():
     h.replace({5: np.eye(4), 7: 2 * np.eye(4)})  # only the frames given change, confidences kept
     assert np.array_equal(h.at(5)[0], np.eye(4)) and np.array_equal(h.at(7)[0], 2 * np.eye(4)) and h.at(7)[1] == 0.5
     assert all(np.array_equal(h.at(i)[0], before[i - 3]) for i in (3, 4, 6)) and h.at(5)[1] == 0.9
+    h.replace({})  # nothing to set: nothing changes
+    assert np.array_equal(h.at(5)[0], np.eye(4))
 
 
 @requires_render
