@@ -227,9 +227,10 @@ class _Retracked:
 
 
 def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
-    """_Retracked: the poses re-tracked from T_c over the kept frames k+1..now and the current
-    frame's confidence in them, in the re-applied pose `reapplied` and in the tracker's own T_now;
-    None when a frame since k is not kept or the re-tracked pose leaves too few lines."""
+    """_Retracked: the poses of frames k..now re-tracked from T_c (a followed track: the current
+    frame only, the others moved with it; see the module docstring) and the current frame's
+    confidence in them, in the re-applied pose `reapplied` and in the tracker's own T_now; None
+    when a frame since k is not kept or the re-tracked pose leaves too few lines."""
     h = tracker.history
     frames = h.frames_since(k)
     if not frames:
