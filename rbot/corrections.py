@@ -124,10 +124,12 @@ class PoseHistory:
 
     def replace(self, poses: dict) -> None:
         """Set the poses of the frames in `poses` (index -> T), keeping their confidences."""
-        oldest = min(poses, default=None)
+        if not poses:
+            return
+        oldest = min(poses)
         for n in range(len(self.frames) - 1, -1, -1):
             i, _, c = self.frames[n]
-            if oldest is None or i < oldest:
+            if i < oldest:
                 break
             if i in poses:
                 self.frames[n] = (i, poses[i], c)

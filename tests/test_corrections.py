@@ -118,12 +118,9 @@ def test_history_keeps_copies_of_the_last_frames():
     assert PoseHistory(frames_kept=0).frames_since(0) is None
 
 
-@requires_render
-def test_a_correction_after_a_lost_stretch_is_retracked_over_the_kept_frames(scene):
-    """The drill turns 3 deg and moves 4 mm per frame; the tracker is handed a pose 16 cm off on
-    frame 1 and tracks the wrong thing from there. A correction with the truth of frame 1, given at
-    frame 6: re-applying the motion tracked since leaves the pose as wrong as that track; with the
-    frames kept (correction_frames) the tracker re-tracks frames 2..6 from the correction."""
+def _turning_drill(scene):
+    """(templates, true poses of frames 0..6, frames): the scene's drill turning 3 deg and moving 4 mm
+    per frame, rendered over the photograph (frame 0 is the scene's own)."""
     from conftest import render_over_photo
 
     body, t, T, img = scene
@@ -131,7 +128,16 @@ def test_a_correction_after_a_lost_stretch_is_retracked_over_the_kept_frames(sce
     truth = [T]
     for _ in range(6):
         truth.append(truth[-1] @ step)
-    frames = [img] + [render_over_photo([body], [P]) for P in truth[1:]]
+    return t, truth, [img] + [render_over_photo([body], [P]) for P in truth[1:]]
+
+
+@requires_render
+def test_a_correction_after_a_lost_stretch_is_retracked_over_the_kept_frames(scene):
+    """The drill turns 3 deg and moves 4 mm per frame; the tracker is handed a pose 16 cm off on
+    frame 1 and tracks the wrong thing from there. A correction with the truth of frame 1, given at
+    frame 6: re-applying the motion tracked since leaves the pose as wrong as that track; with the
+    frames kept (correction_frames) the tracker re-tracks frames 2..6 from the correction."""
+    t, truth, frames = _turning_drill(scene)
     wrong = truth[1].copy()
     wrong[:3, 3] += [0.15, 0.05, 0.0]
     out = {}
@@ -161,14 +167,7 @@ def test_a_correction_for_a_track_that_followed_the_body_retracks_the_current_fr
     current frame, from the correction moved as the track moved since (one call of the
     iterations, not one per kept frame); the frames between get the correction moved the same way,
     and the current frame's image brings its pose back to the truth."""
-    from conftest import render_over_photo
-
-    body, t, T, img = scene
-    step = exp_se3(np.array([0.0, 0.05, 0.02, 0.004, 0.0, 0.0]))
-    truth = [T]
-    for _ in range(6):
-        truth.append(truth[-1] @ step)
-    frames = [img] + [render_over_photo([body], [P]) for P in truth[1:]]
+    t, truth, frames = _turning_drill(scene)
     tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=8))
     tr.reset(frames[0], truth[0])
     P = truth[0]
