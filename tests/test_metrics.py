@@ -156,6 +156,32 @@ def test_silhouette_iou_by_ray_casting():
     assert np.isnan(silhouette_iou(box.ray, behind, behind, box.vertices, cam))
 
 
+def test_dense_contrast_of_a_painted_box():
+    import trimesh
+
+    from rbot import Intrinsics
+    from rbot.bench.metrics import dense_contrast
+
+    cam = Intrinsics(500.0, 500.0, 159.5, 119.5, 320, 240)
+    box = trimesh.creation.box([0.1, 0.1, 0.1])
+    T = np.eye(4)
+    T[2, 3] = 1.05  # the front face at 1 m: 50 px square centred on the principal point
+    frame = np.zeros((240, 320, 3), np.uint8)
+    frame[..., 2] = 255
+    frame[95:145, 135:185] = (255, 0, 0)  # painted by hand, not by ray casting
+    red = lambda rgb: (rgb[:, 0] > 128).astype(float)  # noqa: E731  the posterior of a perfect colour model
+    assert dense_contrast(box.ray, T, box.vertices, cam, red, frame, stride=1) > 0.95
+    S = T.copy()
+    S[0, 3] = 0.025  # a quarter of the box to the side: a quarter of the silhouette on blue
+    assert 0.5 < dense_contrast(box.ray, S, box.vertices, cam, red, frame, stride=1) < 0.8
+    far = T.copy()
+    far[0, 3] = 0.1  # beside the red square: the silhouette all blue, red in the margin outside it
+    assert dense_contrast(box.ray, far, box.vertices, cam, red, frame, stride=1) < -0.1
+    behind = T.copy()
+    behind[2, 3] = -1.0
+    assert np.isnan(dense_contrast(box.ray, behind, box.vertices, cam, red, frame))
+
+
 def test_loss_table_counts():
     from rbot.bench.protocol import RunResult
     from rbot.bench.report import loss_counts, loss_table

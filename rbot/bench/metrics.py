@@ -99,39 +99,72 @@ def symmetric_pose_errors(T_est: np.ndarray, T_gt: np.ndarray, axis, point=None,
     return e_t, symmetric_rotation_error_deg(R_est, R_gt, a)
 
 
+def _projected_box(T, vertices, cam):
+    """(u0, v0, u1, v1) px box of the body's vertices projected at T, or None behind the camera."""
+    X = vertices @ T[:3, :3].T + T[:3, 3]
+    if (X[:, 2] <= 1e-3).any():
+        return None
+    u = cam.fx * X[:, 0] / X[:, 2] + cam.cx
+    v = cam.fy * X[:, 1] / X[:, 2] + cam.cy
+    return u.min(), v.min(), u.max(), v.max()
+
+
+def _pixel_grid(boxes, cam, stride):
+    """Every `stride`-th pixel (uu, vv int arrays) over the union of boxes, clipped to the image; None if empty."""
+    b = np.array(boxes)
+    u0, v0 = max(0.0, np.floor(b[:, 0].min())), max(0.0, np.floor(b[:, 1].min()))
+    u1, v1 = min(cam.width - 1.0, np.ceil(b[:, 2].max())), min(cam.height - 1.0, np.ceil(b[:, 3].max()))
+    if u1 < u0 or v1 < v0:
+        return None
+    uu, vv = np.meshgrid(np.arange(u0, u1 + 1, stride), np.arange(v0, v1 + 1, stride))
+    return uu.astype(np.intp), vv.astype(np.intp)
+
+
+def projected_silhouette(ray, T, uu, vv, cam) -> np.ndarray:
+    """Which pixels (uu, vv: same-shape arrays, px) see the body at pose T: bool array of their
+    shape, by casting a ray through each pixel centre at the body-frame mesh (trimesh/embree `ray`)."""
+    R, t = T[:3, :3], T[:3, 3]
+    if t[2] <= 0:
+        return np.zeros(np.shape(uu), dtype=bool)
+    d_cam = np.stack([(np.ravel(uu) - cam.cx) / cam.fx, (np.ravel(vv) - cam.cy) / cam.fy, np.ones(np.size(uu))], axis=1)
+    return ray.intersects_any(np.tile(-R.T @ t, (len(d_cam), 1)), d_cam @ R).reshape(np.shape(uu))
+
+
 def silhouette_iou(ray, T_est, T_gt, vertices: np.ndarray, intrinsics, stride: int = 4) -> float:
     """IoU of the projected silhouettes of the body at two poses, by ray casting (trimesh/embree
     `ray` of the body-frame mesh) on a grid of every `stride`-th pixel over the union of the two
     projected vertex boxes, clipped to the image; nan when neither is in front of the camera in the
     image."""
-    cam = intrinsics
-    boxes = []
-    for T in (T_est, T_gt):
-        X = vertices @ T[:3, :3].T + T[:3, 3]
-        if (X[:, 2] <= 1e-3).any():
-            continue
-        u = cam.fx * X[:, 0] / X[:, 2] + cam.cx
-        v = cam.fy * X[:, 1] / X[:, 2] + cam.cy
-        boxes.append((u.min(), v.min(), u.max(), v.max()))
-    if not boxes:
+    boxes = [b for b in (_projected_box(T, vertices, intrinsics) for T in (T_est, T_gt)) if b is not None]
+    grid = _pixel_grid(boxes, intrinsics, stride) if boxes else None
+    if grid is None:
         return float("nan")
-    b = np.array(boxes)
-    u0, v0 = max(0.0, np.floor(b[:, 0].min())), max(0.0, np.floor(b[:, 1].min()))
-    u1, v1 = min(cam.width - 1.0, np.ceil(b[:, 2].max())), min(cam.height - 1.0, np.ceil(b[:, 3].max()))
-    if u1 < u0 or v1 < v0:
+    a, b = (projected_silhouette(ray, T, *grid, intrinsics) for T in (T_est, T_gt))
+    union = np.logical_or(a, b).sum()
+    return float(np.logical_and(a, b).sum() / union) if union else float("nan")
+
+
+def dense_contrast(ray, T, vertices: np.ndarray, intrinsics, posterior, frame: np.ndarray, stride: int = 4,
+                   margin: float = 0.3) -> float:
+    """How well the body's whole projected silhouette at T explains `frame` under a colour model:
+    the mean foreground posterior of the pixels inside the silhouette minus that of the pixels
+    outside it, over every `stride`-th pixel of the projected vertex box grown by `margin` x its
+    larger side (at least 16 px) on each side. posterior: (M, 3) uint8 RGB -> (M,) p_f (e.g.
+    ColorHistograms: h.posterior_f[h.bin_index(rgb)]); frame (H, W, 3) uint8 RGB. In [-1, 1]; nan
+    when the body is behind the camera, outside the image, or either side has fewer than 5 pixels.
+    An offline score (it casts rays at the mesh), for judging loss signals, not for the tracker."""
+    box = _projected_box(T, vertices, intrinsics)
+    if box is None:
         return float("nan")
-    uu, vv = np.meshgrid(np.arange(u0, u1 + 1, stride), np.arange(v0, v1 + 1, stride))
-    d_cam = np.stack([(uu.ravel() - cam.cx) / cam.fx, (vv.ravel() - cam.cy) / cam.fy, np.ones(uu.size)], axis=1)
-    hits = []
-    for T in (T_est, T_gt):
-        R, t = T[:3, :3], T[:3, 3]
-        if t[2] <= 0:
-            hits.append(np.zeros(len(d_cam), dtype=bool))
-            continue
-        origin = -R.T @ t
-        hits.append(ray.intersects_any(np.tile(origin, (len(d_cam), 1)), d_cam @ R))
-    union = np.logical_or(*hits).sum()
-    return float(np.logical_and(*hits).sum() / union) if union else float("nan")
+    m = max(16.0, margin * max(box[2] - box[0], box[3] - box[1]))
+    grid = _pixel_grid([(box[0] - m, box[1] - m, box[2] + m, box[3] + m)], intrinsics, stride)
+    if grid is None:
+        return float("nan")
+    inside = projected_silhouette(ray, T, *grid, intrinsics).ravel()
+    if inside.sum() < 5 or (~inside).sum() < 5:
+        return float("nan")
+    p = np.asarray(posterior(frame[grid[1].ravel(), grid[0].ravel()]), dtype=np.float64)
+    return float(p[inside].mean() - p[~inside].mean())
 
 
 class Scorer:
@@ -155,12 +188,12 @@ class Scorer:
         self.symmetry_order = int(symmetry_order)
         step = max(1, len(v) // max_vertices)
         self.points = v[::step]
-        self._ray = trimesh.Trimesh(v, np.asarray(faces), process=False).ray
+        self.ray = trimesh.Trimesh(v, np.asarray(faces), process=False).ray  # embree through trimesh
 
     def score(self, T_est, T_gt, intrinsics) -> dict:
         out = {"add_ok": add_error(T_est, T_gt, self.points) <= 0.1 * self.diameter,
                "adds_ok": adds_error(T_est, T_gt, self.points) <= 0.1 * self.diameter,
-               "iou": silhouette_iou(self._ray, T_est, T_gt, self.points, intrinsics)}
+               "iou": silhouette_iou(self.ray, T_est, T_gt, self.points, intrinsics)}
         if self.symmetry_axis is not None:
             e_st, e_s = symmetric_pose_errors(T_est, T_gt, self.symmetry_axis, self.symmetry_point,
                                                 self.symmetry_order)
