@@ -7,7 +7,9 @@ rbot.bench.report.IOU_WRONG), and the dense contrast of the whole silhouette
 (rbot.bench.metrics.dense_contrast: mean foreground posterior inside minus outside, by ray casting
 the mesh: more than the tracker itself can compute) at the tracked pose and at the truth.
 
-It prints, per object and for all frames: the silhouette-wrong frames, the share the lost flag
+It prints, per object and for all frames: the failed frames (5 cm / 5 deg, symmetry-aware with
+--symmetry) and how many of them have a silhouette within IoU 0.9 of the truth's (misses no
+silhouette shows), the silhouette-wrong frames, the share the lost flag
 catches, the recall of each signal with its threshold set afterwards so that 2 % of the good frames
 are flagged (the bar's false-alarm rate), its AUC, and the share of wrong frames on which the
 tracked pose explains the frame at least as well as the truth (dense contrast within 0.02 of the
@@ -26,7 +28,7 @@ import time
 import numpy as np
 
 from rbot.bench.dataset import RbotDataset
-from rbot.bench.metrics import dense_contrast
+from rbot.bench.metrics import dense_contrast, rbot_success
 from rbot.bench.report import IOU_WRONG
 from rbot.cli import make_tracker_factory
 from rbot.cli.evaluate import make_scorer_factory, parse_symmetry
@@ -34,7 +36,8 @@ from rbot.config import TRACK_DEFAULTS
 
 
 def track_sequence(tracker, ds, obj, variant, scorer, n_frames):
-    """Rows (confidence, lost, iou, dense contrast tracked, dense contrast truth) of frames 1..n-1."""
+    """Rows (confidence, lost, iou, dense contrast tracked, dense contrast truth, success) of frames
+    1..n-1; success by 5 cm / 5 deg, symmetry-aware where the scorer has a symmetry."""
     poses = ds.poses_of(obj, variant)
     tracker.reset(ds.frame(obj, variant, 0), poses[0])
     T, rows = poses[0], []
@@ -44,9 +47,10 @@ def track_sequence(tracker, ds, obj, variant, scorer, n_frames):
         frame = ds.frame(obj, variant, i)
         r = tracker.track(frame, T)
         T = r.T_camera_body
-        iou = scorer.score(T, poses[i], tracker.intrinsics)["iou"]
+        s = scorer.score(T, poses[i], tracker.intrinsics)
         d = [dense_contrast(scorer.ray, P, scorer.points, tracker.intrinsics, posterior, frame) for P in (T, poses[i])]
-        rows.append((r.confidence, float(r.lost), iou, *d))
+        ok = s["success_sym"] if "success_sym" in s else rbot_success(T, poses[i])
+        rows.append((r.confidence, float(r.lost), s["iou"], *d, float(ok)))
     return rows
 
 
@@ -58,12 +62,12 @@ def auc(wrong_scores, good_scores):
 
 
 def summarise(name, a, rate):
-    conf, lost, iou, d_est, d_gt = a.T
-    ok = np.isfinite(iou) & np.isfinite(d_est)
-    conf, lost, iou, d_est, d_gt = conf[ok], lost[ok], iou[ok], d_est[ok], d_gt[ok]
+    conf, lost, iou, d_est, d_gt, success = a[np.isfinite(a[:, 2]) & np.isfinite(a[:, 3])].T
     wrong = iou < IOU_WRONG
     good = ~wrong
-    cells = [name, f"{len(iou)}", f"{wrong.sum()}"]
+    failed = success < 0.5
+    cells = [name, f"{len(iou)}", f"{failed.sum()}",
+             f"{(failed & good).sum()} ({100 * (failed & good).sum() / max(failed.sum(), 1):.0f} %)", f"{wrong.sum()}"]
     if not wrong.any():
         return "| " + " | ".join(cells + ["-"] * 6) + " |"
     cells.append(f"{100 * lost[wrong].mean():.0f} % ({100 * lost[good].mean():.1f} %)")
@@ -96,9 +100,10 @@ def main():
           f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/loss_signals.py {args.root} "
           f"--frames {args.frames}{''.join(' --symmetry ' + s for s in args.symmetry)}`; variants {args.variants}")
     pct = f"{100 * args.false_alarms:g} %"
-    print(f"\n| object | frames | silhouette-wrong (IoU < {IOU_WRONG}) | flagged lost (good frames flagged) | "
+    print(f"\n| object | frames | failed (5 cm / 5 deg) | of them silhouette-right (IoU >= {IOU_WRONG}) | "
+          f"silhouette-wrong (IoU < {IOU_WRONG}) | flagged lost (good frames flagged) | "
           f"confidence: recall at {pct} false alarms | AUC | dense contrast: recall at {pct} | AUC | "
-          "tracked pose explains the frame as well as the truth |\n|---|---|---|---|---|---|---|---|---|")
+          "tracked pose explains the frame as well as the truth |\n|---|---|---|---|---|---|---|---|---|---|---|")
     every = []
     for obj in args.objects or ds.objects:
         scorer = scorers(ds, obj)
