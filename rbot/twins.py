@@ -15,6 +15,7 @@ import numpy as np
 from .geometry import exp_so3, rotation_angle
 
 TWIN_MEDIAN, TWIN_MAX = 0.035, 0.05  # contour distance (share of the projected radius) over the views
+TWIN_MIN_POINTS = 100  # contour points per view that twins_report needs to judge reliably
 SAME_DEG, SAME_DIAMETERS = 10.0, 0.1  # alike(): poses this close in rotation and translation are one
 _CACHE: dict = {}
 
@@ -65,6 +66,35 @@ def silhouette_twins(templates, intrinsics, n_views: int = 42) -> list:
             twins.append(S)
     _CACHE[key] = twins
     return twins
+
+
+def describe_turn(S) -> str:
+    """A body-frame turn of candidate_turns() in words: '180 deg about the body z axis'."""
+    from scipy.spatial.transform import Rotation
+
+    rv = Rotation.from_matrix(np.asarray(S, dtype=np.float64)).as_rotvec()
+    k = int(np.argmax(np.abs(rv)))
+    deg = float(np.degrees(np.linalg.norm(rv)))
+    if rv[k] < 0:
+        deg = 360.0 - deg
+    return f"{deg:.0f} deg about the body {'xyz'[k]} axis"
+
+
+def twins_report(templates) -> str:
+    """One line for a user: the body's silhouette twins (silhouette_twins, on a 640 x 480 camera
+    with a 500 px focal length; the contour distance does not depend on the camera), or that it has
+    none, or that templates of fewer than TWIN_MIN_POINTS points per view cannot tell."""
+    from .camera import Intrinsics
+
+    if templates.n_points < TWIN_MIN_POINTS:  # measured: the bundled house's twin is missed with 50
+        return (f"silhouette twins: not checked (it needs templates of {TWIN_MIN_POINTS} or more points per view; "
+                f"these have {templates.n_points})")
+    twins = silhouette_twins(templates, Intrinsics(500.0, 500.0, 319.5, 239.5, 640, 480))
+    if not twins:
+        return "silhouette twins: none (no turn of 90-270 deg about a body axis keeps its outline)"
+    turns = "; ".join(describe_turn(S) for S in twins)
+    return (f"silhouette twins: {turns} (the same outline from every view: rbot tells such poses apart by "
+            "their colours only, and Tracker.initialize calls a start ambiguous when such candidates score alike)")
 
 
 def turned(T, S) -> np.ndarray:

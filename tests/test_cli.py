@@ -14,6 +14,25 @@ def test_precompute(tmp_path, capsys):
     line = capsys.readouterr().out
     assert "42 views x 50 points" in line and "MB" in line
     assert Templates.load(out).n_points == 50
+    assert "silhouette twins: not checked" in line and "these have 50" in line  # too few points to judge
+
+
+@pytest.mark.parametrize("name, says", [("house", "silhouette twins: 180 deg about the body z axis"),
+                                        ("mug", "silhouette twins: 180 deg about the body x axis"),
+                                        ("lbracket", "silhouette twins: none")])
+def test_precompute_tells_the_silhouette_twins(tmp_path, capsys, name, says):
+    """The house turned half a turn about its vertical axis, the mug upside down: the same outline."""
+    assert main(["precompute", str(MESHES / f"{name}.obj"), "--unit", "m", "-o", str(tmp_path / "t.npz"),
+                 "--n-divides", "2", "--n-points", "100", "--quiet"]) == 0
+    assert says in capsys.readouterr().out
+
+
+def test_describe_turn_names_every_candidate_turn():
+    from rbot.twins import candidate_turns, describe_turn
+
+    names = [describe_turn(S) for S in candidate_turns()]
+    assert names[:5] == [f"{d} deg about the body x axis" for d in (90, 120, 180, 240, 270)]
+    assert names[-1] == "270 deg about the body z axis" and len(set(names)) == 15
 
 
 def test_precompute_errors(tmp_path, capsys):

@@ -51,4 +51,7 @@ def run(args) -> int:
     size_mb = out.stat().st_size / 1e6
     print(f"{body.name}: {templates.n_views} views x {templates.n_points} points, diameter "
           f"{body.diameter * 1000:.1f} mm, {seconds:.1f} s, {out} ({size_mb:.1f} MB)")
+    from ..twins import twins_report
+
+    print(f"{body.name}: {twins_report(templates)}")
     return 0
