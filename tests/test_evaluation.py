@@ -56,6 +56,17 @@ def test_static_baseline_and_report(tmp_path):
     data = json.loads((tmp_path / "out" / "results.json").read_text())
     assert data[0]["success_5"] == 0.6
     assert "| **mean** | 60.0 | **60.0** |" in markdown_table(res)
+    assert "Losses and re-detections" not in (tmp_path / "out" / "report.md").read_text()  # resets: none
+
+
+def test_a_report_without_resets_counts_losses_and_redetections(tmp_path):
+    _tiny_dataset(tmp_path / "d", n=11)
+    ds = RbotDataset(tmp_path / "d")
+    evaluate(lambda ds_, o, v: Scripted(ds.poses_first, bad=[3, 4, 9, 10]), tmp_path / "d", variants=["a_regular"],
+             out_dir=tmp_path / "out", progress=False, resets=False)
+    text = (tmp_path / "out" / "report.md").read_text()
+    # frames 3-4 lost and found at 5; 9-10 lost to the end of the run
+    assert "## Losses and re-detections" in text and "| obj | 2 | 1 | 1 | 2 / 2 | 1 (2) |" in text
 
 
 def test_frame_step(tmp_path):

@@ -182,6 +182,24 @@ def test_dense_contrast_of_a_painted_box():
     assert np.isnan(dense_contrast(box.ray, behind, box.vertices, cam, red, frame))
 
 
+def test_failure_episodes_and_their_table():
+    from rbot.bench.protocol import RunResult
+    from rbot.bench.report import episode_counts, episode_table, failure_episodes
+
+    assert failure_episodes([True, True]) == []
+    assert failure_episodes([False, True, False, False, True, False]) == [(0, 1, True), (2, 2, True), (5, 1, False)]
+    ok = [True] * 3 + [False] * 12 + [True] * 5 + [False] * 4 + [True] + [False] * 7
+    pf = {"frame": list(range(1, len(ok) + 1)), "success": ok}
+    a = RunResult("o", "a_regular", 1, len(ok), 0, 0, 0, 0, 0, 1, 1, float("nan"), per_frame=pf)
+    # a body with an axis is judged by its symmetry-aware success: here every frame right
+    b = RunResult("m", "a_regular", 1, 3, 0, 0, 0, 0, 0, 1, 1, float("nan"),
+                  per_frame={"frame": [1, 2, 3], "success": [False] * 3, "success_sym": [True] * 3})
+    assert episode_counts([a, b]) == {"o": ([12, 4], [7]), "m": ([], [])}
+    table = episode_table([a, b])
+    assert "| o | 3 | 2 | 1 | 8 / 12 | 1 (7) |" in table  # 3 losses, 2 found, 1 within 10 frames
+    assert "| m | 0 | 0 | 0 | - | 0 |" in table and "| **all** | 3 | 2 | 1 | 8 / 12 | 1 (7) |" in table
+
+
 def test_loss_table_counts():
     from rbot.bench.protocol import RunResult
     from rbot.bench.report import loss_counts, loss_table

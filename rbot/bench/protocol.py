@@ -246,7 +246,7 @@ def evaluate(make_tracker, root, objects=None, variants=None, frame_step: int = 
     if out_dir is not None:
         from .report import write_report
 
-        write_report(results, out_dir, label=label)
+        write_report(results, out_dir, label=label, resets=resets)
     return results
 
 

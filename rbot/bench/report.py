@@ -58,6 +58,56 @@ def loss_table(results, iou_wrong: float = IOU_WRONG) -> str:
     return "\n".join(rows)
 
 
+def failure_episodes(success) -> list[tuple[int, int, bool]]:
+    """Runs of failed frames in a run without resets: [(index of the first failed frame, frames
+    failed, re-detected: a successful frame follows), ...] in order. success: (n,) bool per frame."""
+    ok = np.asarray(success, dtype=bool)
+    out, start = [], None
+    for k, good in enumerate(ok):
+        if not good and start is None:
+            start = k
+        elif good and start is not None:
+            out.append((start, k - start, True))
+            start = None
+    if start is not None:
+        out.append((start, len(ok) - start, False))
+    return out
+
+
+def episode_counts(results) -> dict:
+    """Per object, over its runs without resets: the failure episodes' lengths (frames), split into
+    those re-detected and those still failing at the end of their run; each run judged by its
+    symmetry-aware success where the scorer gave one (the bodies with an axis), else the RBOT rule."""
+    out = {}
+    for r in results:
+        pf = r.per_frame
+        ok = pf["success_sym"] if "success_sym" in pf else pf["success"]
+        found, open_ = out.setdefault(r.object, ([], []))
+        for _, n, redetected in failure_episodes(ok):
+            (found if redetected else open_).append(n)
+    return out
+
+
+def episode_table(results, within: int = 10) -> str:
+    """Losses and re-detections of runs without resets, per object (episode_counts)."""
+    rows = [f"| object | losses | re-detected | within {within} frames | frames to re-detect, median / max | "
+            "still lost at the end of the run (frames) |", "|---|---|---|---|---|---|"]
+    every = ([], [])
+    for o, (found, open_) in sorted(episode_counts(results).items()):
+        every[0].extend(found)
+        every[1].extend(open_)
+        rows.append(_episode_row(o, found, open_, within))
+    rows.append(_episode_row("**all**", *every, within))
+    return "\n".join(rows)
+
+
+def _episode_row(name, found, open_, within) -> str:
+    f = np.array(found, dtype=int)
+    took = f"{np.median(f):.0f} / {f.max()}" if f.size else "-"
+    lost_frames = f"{len(open_)} ({sum(open_)})" if open_ else "0"
+    return f"| {name} | {f.size + len(open_)} | {f.size} | {(f <= within).sum()} | {took} | {lost_frames} |"
+
+
 def _nanmean(values) -> float:
     """Mean of the finite values; NaN (without numpy's warning) when there is none (a score that
     does not apply, e.g. the symmetry-aware success of an object without a symmetry axis)."""
@@ -80,8 +130,9 @@ def markdown_table(results: list[RunResult], key: str = "success_5", scale: floa
     return "\n".join(lines)
 
 
-def write_report(results: list[RunResult], out_dir, label: str = "tracker") -> Path:
-    """report.md (tables), results.json and results.csv (every number), per-frame CSV, PNG plots."""
+def write_report(results: list[RunResult], out_dir, label: str = "tracker", resets: bool = True) -> Path:
+    """report.md (tables), results.json and results.csv (every number), per-frame CSV, PNG plots;
+    resets=False (runs without resets): also the losses and re-detections (episode_table)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md = [f"# Evaluation: {label}", "", f"frame step {results[0].frame_step}, {results[0].n_frames} frames per run", "",
@@ -98,6 +149,9 @@ def write_report(results: list[RunResult], out_dir, label: str = "tracker") -> P
     if any(np.isfinite(r.adds_01d) for r in results):
         md += ["## ADD (%) at 0.1 d", markdown_table(results, "add_01d"), "",
                "## ADD-S (%) at 0.1 d", markdown_table(results, "adds_01d"), ""]
+    if not resets:
+        md += ["## Losses and re-detections (no resets; a loss is a run of failed frames, symmetry-aware where "
+               "given, re-detected when a successful frame follows)", episode_table(results), ""]
     if any("iou" in r.per_frame for r in results):
         md += [f"## Loss detection (silhouette IoU with the truth < {IOU_WRONG} = really wrong)", loss_table(results), ""]
     md += ["## Time per frame, median / p95 (ms)"]
