@@ -41,6 +41,15 @@ def test_the_mug_has_one_twin_and_the_drill_and_the_bracket_none(templates_cache
     assert silhouette_twins(templates_cache("mug")[1], CAM) is twins["mug"]  # cached
 
 
+def test_the_house_and_the_bottle_have_their_half_turn_about_z_only(templates_cache, shared_meshes):
+    """The house's walls differ in colour only; the flat bottle is the same every 180 deg about its
+    long axis, not upside down (a correction of the seventh session's account: docs/results.md)."""
+    half_z = np.diag([-1.0, -1.0, 1.0])
+    for name, path in (("house", None), ("schauma", shared_meshes / "schauma.obj")):
+        twins = silhouette_twins(templates_cache(name, path)[1], CAM)
+        assert len(twins) == 1 and np.allclose(twins[0], half_z, atol=1e-9), (name, twins)
+
+
 @requires_render
 def test_the_search_takes_the_twin_nearest_the_track(templates_cache):
     """Handed the mug upside down as the search's only candidate, the choice (nearest_twin_of)
