@@ -44,7 +44,8 @@ def templates_cache():
     store = {}
 
     def get(name, path=None, T_body_mesh=None, n_divides=3, n_points=200):
-        key = (name, n_divides, n_points)
+        frame = None if T_body_mesh is None else np.asarray(T_body_mesh, dtype=np.float64).tobytes()
+        key = (name, n_divides, n_points, frame)  # the same mesh in another body frame is another body
         if key not in store:
             body = Body.from_file(path or MESHES / f"{name}.obj", 1.0, T_body_mesh=T_body_mesh, name=name)
             store[key] = (body, generate_templates(body, TemplateConfig(n_divides=n_divides, n_points=n_points)))

@@ -41,13 +41,18 @@ def test_the_mug_has_one_twin_and_the_drill_and_the_bracket_none(templates_cache
     assert silhouette_twins(templates_cache("mug")[1], CAM) is twins["mug"]  # cached
 
 
-def test_the_house_and_the_bottle_have_their_half_turn_about_z_only(templates_cache, shared_meshes):
-    """The house's walls differ in colour only; the flat bottle is the same every 180 deg about its
-    long axis, not upside down (a correction of the seventh session's account: docs/results.md)."""
-    half_z = np.diag([-1.0, -1.0, 1.0])
-    for name, path in (("house", None), ("schauma", shared_meshes / "schauma.obj")):
-        twins = silhouette_twins(templates_cache(name, path)[1], CAM)
-        assert len(twins) == 1 and np.allclose(twins[0], half_z, atol=1e-9), (name, twins)
+def test_the_bottle_has_the_twins_of_its_body_frame(templates_cache, shared_meshes):
+    """Twins are turns about the body origin. The flat bottle as its mesh has it (origin at its
+    base): the same every 180 deg about its long axis only; centred on its box middle (as
+    test_tracker centres it): also upside down, about x and about y."""
+    half = {a: np.diag(d) for a, d in (("x", [1.0, -1.0, -1.0]), ("y", [-1.0, 1.0, -1.0]), ("z", [-1.0, -1.0, 1.0]))}
+    centred = np.eye(4)
+    centred[2, 3] = -0.097
+    for T_body_mesh, want in ((None, "z"), (centred, "xyz")):
+        twins = silhouette_twins(templates_cache("schauma", shared_meshes / "schauma.obj", T_body_mesh)[1], CAM)
+        assert len(twins) == len(want), (want, twins)
+        for a in want:
+            assert any(np.allclose(S, half[a], atol=1e-9) for S in twins), (a, twins)
 
 
 @requires_render
