@@ -83,7 +83,9 @@ def describe_turn(S) -> str:
 def twins_report(templates) -> str:
     """One line for a user: the body's silhouette twins (silhouette_twins, on a 640 x 480 camera
     with a 500 px focal length; the contour distance does not depend on the camera), or that it has
-    none, or that templates of fewer than TWIN_MIN_POINTS points per view cannot tell."""
+    none, or that templates of fewer than TWIN_MIN_POINTS points per view cannot tell. Only turns
+    about axes through the body origin are tried: a body symmetric about another point (a bottle
+    whose origin is at its base, upside down) may have more twins than it reports."""
     from .camera import Intrinsics
 
     if templates.n_points < TWIN_MIN_POINTS:  # measured: the bundled house's twin is missed with 50
@@ -91,10 +93,12 @@ def twins_report(templates) -> str:
                 f"these have {templates.n_points})")
     twins = silhouette_twins(templates, Intrinsics(500.0, 500.0, 319.5, 239.5, 640, 480))
     if not twins:
-        return "silhouette twins: none (no turn of 90-270 deg about a body axis keeps its outline)"
+        return ("silhouette twins: none (no turn of 90-270 deg about a body axis through the body origin keeps "
+                "its outline)")
     turns = "; ".join(describe_turn(S) for S in twins)
-    return (f"silhouette twins: {turns} (the same outline from every view: rbot tells such poses apart by "
-            "their colours only, and Tracker.initialize calls a start ambiguous when such candidates score alike)")
+    return (f"silhouette twins: {turns}, through the body origin (the same outline from every view: rbot "
+            "tells such poses apart by their colours only, and Tracker.initialize calls a start ambiguous when "
+            "such candidates score alike)")
 
 
 def turned(T, S) -> np.ndarray:
