@@ -50,6 +50,10 @@ class ColorHistograms:
         b = self.n_bins
         return (c[..., 0] * b + c[..., 1]) * b + c[..., 2]
 
+    def posterior(self, rgb: np.ndarray) -> np.ndarray:
+        """(..., 3) uint8 colours -> (...,) p_f of their bins."""
+        return self.posterior_f[self.bin_index(rgb)]
+
     def update(self, fg_pixels: np.ndarray, bg_pixels: np.ndarray, rate_f: float, rate_b: float) -> bool:
         """H <- (1 - rate) H + rate C / sum(C) with this frame's counts C of (M, 3) uint8 pixels.
         Rates of 1 replace the histograms (initialisation). A side with no pixel is left as is;

@@ -194,7 +194,7 @@ def colour_regions(histograms, frame, max_regions: int = 3, step: int = 4, thres
     import cv2
 
     small = np.ascontiguousarray(frame[step // 2::step, step // 2::step])
-    pf = histograms.posterior_f[histograms.bin_index(small)]
+    pf = histograms.posterior(small)
     mask = cv2.morphologyEx((pf > threshold).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
     comps = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] * step * step >= min_area_px]

@@ -41,14 +41,13 @@ def track_sequence(tracker, ds, obj, variant, scorer, n_frames):
     poses = ds.poses_of(obj, variant)
     tracker.reset(ds.frame(obj, variant, 0), poses[0])
     T, rows = poses[0], []
-    h = tracker.histograms
-    posterior = lambda rgb: h.posterior_f[h.bin_index(rgb)]  # noqa: E731  the model of this moment
     for i in range(1, min(n_frames, len(poses))):
         frame = ds.frame(obj, variant, i)
         r = tracker.track(frame, T)
         T = r.T_camera_body
         s = scorer.score(T, poses[i], tracker.intrinsics)
-        d = [dense_contrast(scorer.ray, P, scorer.points, tracker.intrinsics, posterior, frame) for P in (T, poses[i])]
+        d = [dense_contrast(scorer.ray, P, scorer.points, tracker.intrinsics,
+                            tracker.histograms.posterior, frame) for P in (T, poses[i])]
         ok = s["success_sym"] if "success_sym" in s else rbot_success(T, poses[i])
         rows.append((r.confidence, float(r.lost), s["iou"], *d, float(ok)))
     return rows

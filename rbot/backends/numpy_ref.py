@@ -46,7 +46,7 @@ class NumpyBackend(Backend):
             if len(sel) == 0:
                 return None
         pix = frame[v, u]
-        pf = histograms.posterior_f[histograms.bin_index(pix)]
+        pf = histograms.posterior(pix)
         np.clip(pf, 1e-4, 1.0 - 1e-4, out=pf)
         seg_f = segment_probabilities(pf, scale, nseg)
         logp = distributions(seg_f, method.h_f, cfg.distribution_length)

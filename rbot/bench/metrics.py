@@ -104,9 +104,8 @@ def _projected_box(T, vertices, cam):
     X = vertices @ T[:3, :3].T + T[:3, 3]
     if (X[:, 2] <= 1e-3).any():
         return None
-    u = cam.fx * X[:, 0] / X[:, 2] + cam.cx
-    v = cam.fy * X[:, 1] / X[:, 2] + cam.cy
-    return u.min(), v.min(), u.max(), v.max()
+    uv = cam.project(X)
+    return (*uv.min(axis=0), *uv.max(axis=0))
 
 
 def _pixel_grid(boxes, cam, stride):
@@ -150,7 +149,7 @@ def dense_contrast(ray, T, vertices: np.ndarray, intrinsics, posterior, frame: n
     the mean foreground posterior of the pixels inside the silhouette minus that of the pixels
     outside it, over every `stride`-th pixel of the projected vertex box grown by `margin` x its
     larger side (at least 16 px) on each side. posterior: (M, 3) uint8 RGB -> (M,) p_f (e.g.
-    ColorHistograms: h.posterior_f[h.bin_index(rgb)]); frame (H, W, 3) uint8 RGB. In [-1, 1]; nan
+    ColorHistograms.posterior); frame (H, W, 3) uint8 RGB. In [-1, 1]; nan
     when the body is behind the camera, outside the image, or either side has fewer than 5 pixels.
     An offline score (it casts rays at the mesh), for judging loss signals, not for the tracker."""
     box = _projected_box(T, vertices, intrinsics)
