@@ -20,6 +20,6 @@ __all__ = [
 
 from .config import TrackerConfig  # noqa: E402
 from .multi import MultiTracker  # noqa: E402
-from .tracker import TrackResult, Tracker, track  # noqa: E402
+from .tracker import Tracker, TrackResult, track  # noqa: E402
 
 __all__ += ["MultiTracker", "Tracker", "TrackerConfig", "TrackResult", "track"]

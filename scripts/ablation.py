@@ -16,8 +16,8 @@ import numpy as np
 from rbot.bench.protocol import evaluate
 from rbot.bench.report import IOU_WRONG, loss_counts
 from rbot.cli import make_tracker_factory
-from rbot.config import TRACK_DEFAULTS
 from rbot.cli.evaluate import make_scorer_factory, parse_symmetry
+from rbot.config import TRACK_DEFAULTS
 
 PR = dict(motion_prediction=True, recovery=True)
 # "defaults" below: rbot track's defaults (rbot.config.TRACK_DEFAULTS); PREVIOUS: the defaults before the

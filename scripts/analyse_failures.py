@@ -11,9 +11,9 @@ import argparse
 
 import numpy as np
 
-from rbot.cli import make_tracker_factory
 from rbot.bench.dataset import RbotDataset
 from rbot.bench.protocol import RecordingTracker, run_sequence
+from rbot.cli import make_tracker_factory
 from rbot.geometry import log_so3
 
 

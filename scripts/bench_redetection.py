@@ -23,12 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from rbot import RBOT_INTRINSICS, Body, TemplateConfig, Tracker, TrackerConfig
-from rbot.templates import cached_templates
 from rbot.bench.metrics import pose_errors, symmetric_pose_errors
 from rbot.bench.render import Renderer
 from rbot.bench.sequence import MovingBackground
 from rbot.config import TRACK_DEFAULTS
 from rbot.geometry import exp_so3
+from rbot.templates import cached_templates
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = {"defaults": dict(TRACK_DEFAULTS), "global": dict(TRACK_DEFAULTS, global_search=True),

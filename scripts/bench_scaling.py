@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from rbot import Body, Intrinsics, MultiTracker, RBOT_INTRINSICS, TemplateConfig, Tracker, generate_templates
+from rbot import RBOT_INTRINSICS, Body, Intrinsics, MultiTracker, TemplateConfig, Tracker, generate_templates
 from rbot.bench.metrics import rbot_success
 from rbot.bench.render import Renderer
 from rbot.bench.sequence import MovingBackground, random_trajectory

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from rbot.backends import make_backend
-from rbot.cli import make_tracker_factory
 from rbot.bench.dataset import RbotDataset
 from rbot.bench.protocol import RecordingTracker, run_sequence
+from rbot.cli import make_tracker_factory
 
 WARMUP = 20
 

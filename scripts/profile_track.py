@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from rbot import RBOT_INTRINSICS, Body, TemplateConfig, Tracker, generate_templates
-from rbot.geometry import exp_so3
 from rbot.bench.render import Renderer
 from rbot.bench.sequence import MovingBackground
+from rbot.geometry import exp_so3
 
 ROOT = Path(__file__).resolve().parent.parent
 

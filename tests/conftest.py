@@ -38,8 +38,7 @@ def _cache_dir(tmp_path_factory):
 @pytest.fixture(scope="session")
 def templates_cache():
     """Session cache of (body, templates) at n_divides=3 (642 views), keyed by mesh name."""
-    from rbot import Body
-    from rbot import TemplateConfig, generate_templates
+    from rbot import Body, TemplateConfig, generate_templates
 
     store = {}
 

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 import trimesh
+from conftest import MESHES
 
 from rbot.body import Body
 from rbot.errors import MeshError
-from conftest import MESHES
 
 
 def test_bundled_meshes_load_in_metres():

@@ -1,9 +1,9 @@
 import pytest
+from conftest import MESHES
 
 from rbot import __version__
 from rbot.cli import main
 from rbot.templates import Templates
-from conftest import MESHES
 
 
 def test_precompute(tmp_path, capsys):

@@ -2,11 +2,11 @@
 exit code 1, and never destroys a file (issue 10, item 6). Ids match docs/robustness.md."""
 import numpy as np
 import pytest
-
-from rbot.cli import main
-from rbot.bench.dataset import write_camera, write_frame, write_poses
-from rbot import Intrinsics
 from conftest import MESHES
+
+from rbot import Intrinsics
+from rbot.bench.dataset import write_camera, write_frame, write_poses
+from rbot.cli import main
 
 HOUSE = str(MESHES / "house.obj")
 

@@ -2,7 +2,6 @@
 import re
 
 import pytest
-
 from conftest import ROOT
 
 BLOCKS = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "conventions.md").read_text(), re.S)

@@ -1,6 +1,7 @@
 """issue 14: late corrections from another system (Tracker.correct, rbot.corrections)."""
 import numpy as np
 import pytest
+from conftest import requires_render
 
 from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
 from rbot.bench.metrics import pose_errors
@@ -8,7 +9,6 @@ from rbot.config import TRACK_DEFAULTS
 from rbot.corrections import HISTORY, PoseHistory
 from rbot.errors import InputError
 from rbot.geometry import exp_se3
-from conftest import requires_render
 
 CAM = RBOT_INTRINSICS
 
@@ -243,8 +243,9 @@ def test_history_notes_the_frames_a_search_jumped_to():
 def test_multi_tracker_starts_and_corrects_one_body(templates_cache):
     """MultiTracker.initialize finds one body in its box; MultiTracker.correct moves that body only."""
     from conftest import render_over_photo
-    from rbot import MultiTracker
     from test_tracker import _pose
+
+    from rbot import MultiTracker
 
     b1, t1 = templates_cache("drill")
     b2, t2 = templates_cache("lbracket")

@@ -2,10 +2,9 @@ import numpy as np
 import pytest
 
 from rbot import Intrinsics
-from rbot.bench.dataset import (RbotDataset, read_camera, read_frame, read_poses, write_camera, write_frame,
-                          write_poses)
-from rbot.errors import DatasetError
+from rbot.bench.dataset import RbotDataset, read_camera, read_frame, read_poses, write_camera, write_frame, write_poses
 from rbot.bench.sequence import random_trajectory
+from rbot.errors import DatasetError
 
 
 def test_pose_round_trip_in_millimetres(tmp_path):

@@ -1,11 +1,11 @@
 import json
 
 import numpy as np
+from test_dataset import _tiny_dataset
 
 from rbot.bench.dataset import RbotDataset, write_poses
 from rbot.bench.protocol import StaticTracker, evaluate, run_sequence
 from rbot.bench.report import markdown_table
-from test_dataset import _tiny_dataset
 
 
 class Scripted:

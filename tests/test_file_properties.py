@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import MESHES
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -14,7 +15,6 @@ from rbot import Intrinsics, RbotError, TemplateConfig, Templates
 from rbot.bench.dataset import read_camera, read_poses
 from rbot.geometry import check_pose, exp_so3
 from rbot.io import read_camera_file, read_pose_file
-from conftest import MESHES
 
 SETTINGS = dict(derandomize=True, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 

@@ -2,8 +2,17 @@ import numpy as np
 import pytest
 
 from rbot.errors import InputError
-from rbot.geometry import (body_update, check_pose, exp_se3, exp_so3, invert, log_se3, log_so3,
-                           orthonormalize, rotation_angle)
+from rbot.geometry import (
+    body_update,
+    check_pose,
+    exp_se3,
+    exp_so3,
+    invert,
+    log_se3,
+    log_so3,
+    orthonormalize,
+    rotation_angle,
+)
 
 
 def test_exp_log_so3_round_trip(rng):

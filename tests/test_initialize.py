@@ -1,6 +1,7 @@
 """issue 14: starting from a 2D box instead of a pose (Tracker.initialize, rbot.initialize)."""
 import numpy as np
 import pytest
+from conftest import requires_render
 
 from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
 from rbot.bench.metrics import pose_errors
@@ -8,7 +9,6 @@ from rbot.config import TRACK_DEFAULTS
 from rbot.errors import InputError
 from rbot.initialize import MIN_BOX_CONTRAST, box_colour_model
 from rbot.method import Projection
-from conftest import requires_render
 
 CAM = RBOT_INTRINSICS
 

@@ -1,9 +1,16 @@
 import numpy as np
 import pytest
 
+from rbot.bench.metrics import (
+    add_error,
+    adds_error,
+    opt_auc,
+    pose_errors,
+    rbot_success,
+    rotation_error_deg,
+    translation_error_m,
+)
 from rbot.geometry import exp_so3
-from rbot.bench.metrics import (add_error, adds_error, opt_auc, pose_errors, rbot_success, rotation_error_deg,
-                          translation_error_m)
 
 
 def _T(w=(0, 0, 0), t=(0, 0, 0)):
@@ -112,10 +119,15 @@ def test_a_discrete_symmetry_forgives_only_its_own_turns():
         E[:3, 3] = T[:3, 3] + T[:3, :3] @ (c - S @ c)
         return E
 
+    # A rotation error is arccos((trace R - 1) / 2): at R = I + rounding the argument is 1 - k eps
+    # (eps = 2.2e-16, k a few units for a product of three rotations), and arccos(1 - k eps) =
+    # sqrt(2 k eps) rad, 2e-8 rad = 1.2e-6 deg at k = 1 and 1.2e-5 deg at k = 100: "no error" is
+    # below ZERO_DEG, not below 1e-6 deg, which one ulp of the cosine already exceeds.
+    ZERO_DEG = np.degrees(np.sqrt(2 * 100 * np.finfo(float).eps))
     e_t, e_r = symmetric_pose_errors(turned(180.0), T, [0, 0, 1], c, order=2)
-    assert e_t < 1e-12 and e_r < 1e-6
+    assert e_t < 1e-12 and e_r < ZERO_DEG
     assert symmetric_pose_errors(turned(90.0), T, [0, 0, 1], c, order=2)[1] == pytest.approx(90.0)
-    assert symmetric_pose_errors(turned(90.0), T, [0, 0, 1], c)[1] < 1e-6  # what the continuous rule said
+    assert symmetric_pose_errors(turned(90.0), T, [0, 0, 1], c)[1] < ZERO_DEG  # what the continuous rule said
     extra = np.radians(3.0) * np.array([1.0, 0.0, 0.0])
     assert symmetric_pose_errors(turned(180.0, extra), T, [0, 0, 1], c, order=2)[1] == pytest.approx(3.0)
     assert symmetric_pose_errors(turned(0.0, extra), T, [0, 0, 1], c, order=2) == pytest.approx(

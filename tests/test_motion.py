@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
-
-from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
-from rbot.geometry import exp_se3
-from rbot.bench.metrics import pose_errors
-from rbot.motion import ConstantVelocity
 from conftest import render_over_photo, requires_render
 from test_tracker import _pose
+
+from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
+from rbot.bench.metrics import pose_errors
+from rbot.geometry import exp_se3
+from rbot.motion import ConstantVelocity
 
 CAM = RBOT_INTRINSICS
 

@@ -1,13 +1,13 @@
 """issue 13: occlusion between bodies from a rasterised coarse depth image (rbot.occlusion)."""
 import numpy as np
 import pytest
+from conftest import requires_render
+from test_tracker import _pose
 
 from rbot import RBOT_INTRINSICS, MultiTracker, TrackerConfig
 from rbot.backends import make_backend, numba_available
 from rbot.errors import InputError
 from rbot.occlusion import OcclusionMap, front_faces_suffice, grid_shape
-from conftest import requires_render
-from test_tracker import _pose
 
 CAM = RBOT_INTRINSICS
 
@@ -102,6 +102,7 @@ def test_fused_occluded_loop_agrees_with_the_reference(templates_cache):
     """The compiled loop and final-pose score with the depth image give the numpy reference's pose,
     line count and confidence."""
     from conftest import render_over_photo
+
     from rbot import Tracker
 
     b1, t1 = templates_cache("drill")

@@ -1,12 +1,12 @@
 """issue 13: evaluation runs in worker processes and on a Dask cluster give the serial results."""
 import numpy as np
 import pytest
+from test_real_inputs import MESHES
 
 from rbot.bench.protocol import evaluate
 from rbot.cli.evaluate import ScorerFactory, TrackerFactory
 from rbot.errors import InputError
 from rbot.templates import TemplateConfig
-from test_real_inputs import MESHES
 
 TCFG = TemplateConfig(n_divides=2)
 
@@ -18,8 +18,8 @@ def four_runs(tmp_path_factory):
 
     if not osmesa_available():
         pytest.skip("OSMesa is not installed")
-    from rbot.cli import _centred_body
     from rbot.bench.sequence import SequenceSpec, write_sequence
+    from rbot.cli import _centred_body
 
     root = tmp_path_factory.mktemp("par") / "rbot"
     bodies = {n: _centred_body(MESHES / f"{n}.obj", "m", True) for n in ("house", "drill")}
@@ -103,8 +103,8 @@ def test_rendering_in_workers_writes_the_serial_frames(tmp_path):
 
     if not osmesa_available():
         pytest.skip("OSMesa is not installed")
-    from rbot.cli import _centred_body
     from rbot.bench.sequence import SequenceSpec, write_sequence
+    from rbot.cli import _centred_body
 
     bodies = {n: _centred_body(MESHES / f"{n}.obj", "m", True) for n in ("house", "mug")}
     occ = _centred_body(MESHES / "lbracket.obj", "m", True)

@@ -1,13 +1,13 @@
 """The pose search in an image box (rbot.pose_search): hypotheses, cheap scores, the search."""
 import numpy as np
 import pytest
+from conftest import requires_render
 
 from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
 from rbot.bench.metrics import pose_errors
 from rbot.errors import InputError
 from rbot.method import Projection
 from rbot.pose_search import PoseSearch, check_box, hypotheses_in_box, rotations
-from conftest import requires_render
 
 CAM = RBOT_INTRINSICS
 
@@ -81,13 +81,14 @@ def test_global_search_does_not_find_a_body_that_is_gone():
     search looks at the regions of body-like colour every frame; with its default candidate
     threshold (global_min_confidence 0.85) it takes none for the body; at 0.6 it takes clutter for
     the body on more than half of these frames (the reason for the default)."""
+    from test_real_inputs import MESHES
+
     from rbot import TemplateConfig, generate_templates
     from rbot.bench.render import Renderer
     from rbot.bench.sequence import MovingBackground
     from rbot.cli.common import centred_body
     from rbot.config import TRACK_DEFAULTS
     from rbot.geometry import exp_so3
-    from test_real_inputs import MESHES
 
     body = centred_body(MESHES / "lbracket.obj", "m", True)
     t = generate_templates(body, TemplateConfig(n_divides=3))

@@ -7,14 +7,24 @@ import zlib
 import numpy as np
 import pytest
 import trimesh
+from conftest import MESHES
 
-from rbot import (Body, InputError, Intrinsics, MeshError, TemplateConfig, TemplateFileError, Templates, Tracker,
-                  TrackerConfig, load_or_generate)
+from rbot import (
+    Body,
+    InputError,
+    Intrinsics,
+    MeshError,
+    TemplateConfig,
+    TemplateFileError,
+    Templates,
+    Tracker,
+    TrackerConfig,
+    load_or_generate,
+)
 from rbot.bench.dataset import RbotDataset, read_camera, read_poses, write_camera, write_frame, write_poses
 from rbot.errors import DatasetError
 from rbot.geometry import ROTATION_TOLERANCE, check_pose, exp_so3
 from rbot.io import FrameSource, read_camera_file, read_pose_file
-from conftest import MESHES
 
 CAM = Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128)
 RBOT_CAMERA_BYTES = b"fx\t fy\t cx\t cy\t k1\t k2\t p1\t p2\n650.048\t647.183\t324.328\t257.323\t0\t0\t0\t0\n"
@@ -698,8 +708,8 @@ def rendered_rbot(tmp_path_factory):
 
     if not osmesa_available():
         pytest.skip("OSMesa is not installed")
-    from rbot.cli import _centred_body
     from rbot.bench.sequence import SequenceSpec, write_sequence
+    from rbot.cli import _centred_body
 
     root = tmp_path_factory.mktemp("fmt") / "rbot"
     body = _centred_body(MESHES / "house.obj", "m", True)
@@ -714,8 +724,8 @@ def test_R47_rbot_bcot_and_bop_give_the_same_scores(rendered_rbot, tmp_path):
     errors are identical."""
     from rbot.bench.bcot import write_bcot_sequence
     from rbot.bench.bop import write_bop_scene
-    from rbot.cli import make_tracker_factory
     from rbot.bench.protocol import evaluate
+    from rbot.cli import make_tracker_factory
 
     src = RbotDataset(rendered_rbot)
     frames = [src.frame_path("house", "a_regular", i) for i in range(src.n_frames)]

@@ -4,10 +4,10 @@ import sys
 import numpy as np
 import pytest
 import trimesh
+from conftest import requires_render
 
 from rbot import Body, Intrinsics
 from rbot.errors import RenderError
-from conftest import requires_render
 
 pytestmark = requires_render
 

@@ -4,12 +4,12 @@ import json
 import numpy as np
 import pytest
 import trimesh
+from conftest import MESHES
 
 from rbot import Body, InputError, Intrinsics, MeshError, TemplateConfig, TemplateFileError, Templates, Tracker
 from rbot.bench.dataset import RbotDataset, read_camera, read_poses, write_poses
 from rbot.errors import DatasetError
 from rbot.io import read_camera_file, read_pose_file
-from conftest import MESHES
 
 CAM = Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128)
 GOOD = np.zeros((128, 160, 3), np.uint8)

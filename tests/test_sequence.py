@@ -1,11 +1,18 @@
 import numpy as np
 import pytest
+from conftest import MESHES, requires_render
 
 from rbot import Body, Intrinsics
 from rbot.bench.dataset import RbotDataset
-from rbot.bench.sequence import (OCCLUDER_DISTANCE_M, MovingBackground, SequenceSpec, motion_statistics,
-                           occluder_trajectory, random_trajectory, write_sequence)
-from conftest import MESHES, requires_render
+from rbot.bench.sequence import (
+    OCCLUDER_DISTANCE_M,
+    MovingBackground,
+    SequenceSpec,
+    motion_statistics,
+    occluder_trajectory,
+    random_trajectory,
+    write_sequence,
+)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -84,11 +91,12 @@ def test_noise_order_and_level(tmp_path):
 
     if not osmesa_available():
         pytest.skip("OSMesa is not installed")
+    from conftest import MESHES
+
     from rbot import Body, Intrinsics
     from rbot.bench.dataset import RbotDataset
     from rbot.bench.sequence import SequenceSpec, write_sequence
     from rbot.errors import InputError
-    from conftest import MESHES
 
     cam = Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128)
     body = Body.from_file(MESHES / "house.obj", 1.0)

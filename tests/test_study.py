@@ -2,13 +2,13 @@
 import json
 
 import pytest
+from test_parallel import TCFG, four_runs  # noqa: F401  (the rendered fixture)
 
 from rbot.bench.study import grid, run_study
 from rbot.cli import main
 from rbot.cli.evaluate import TrackerFactory
 from rbot.cli.study import parse_grid
 from rbot.errors import InputError
-from test_parallel import TCFG, four_runs  # noqa: F401  (the rendered fixture)
 
 
 class Counting:

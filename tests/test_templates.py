@@ -3,12 +3,12 @@ import json
 import numpy as np
 import pytest
 import trimesh
+from conftest import MESHES
 
+from rbot import TemplateConfig, Templates, generate_templates, load_or_generate
 from rbot.body import Body
 from rbot.errors import InputError, TemplateFileError
-from rbot import TemplateConfig, Templates, generate_templates, load_or_generate
 from rbot.viewsphere import look_at_rotation, look_at_rotations, view_directions, view_pose
-from conftest import MESHES
 
 SMALL = TemplateConfig(n_divides=2, n_points=80)
 

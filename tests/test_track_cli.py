@@ -2,13 +2,13 @@ import json
 
 import numpy as np
 import pytest
+from conftest import MESHES, requires_render
 
 from rbot import Intrinsics
-from rbot.cli import main
-from rbot.io import read_camera_file, read_pose_file, write_camera_file, write_pose_file
-from rbot.errors import InputError
 from rbot.bench.metrics import pose_errors
-from conftest import MESHES, requires_render
+from rbot.cli import main
+from rbot.errors import InputError
+from rbot.io import read_camera_file, read_pose_file, write_camera_file, write_pose_file
 
 CAM = Intrinsics(325.0, 323.6, 161.9, 128.4, 320, 256)
 
@@ -37,9 +37,9 @@ def test_camera_and_pose_files(tmp_path):
 @requires_render
 def test_track_a_rendered_mp4(tmp_path):
     from rbot import Body
-    from rbot.overlay import VideoWriter
     from rbot.bench.render import Renderer
     from rbot.bench.sequence import MovingBackground, random_trajectory
+    from rbot.overlay import VideoWriter
 
     body = Body.from_file(MESHES / "drill.obj", 1.0)
     poses = random_trajectory(12, seed=4, diameter=body.diameter, intrinsics=CAM)
@@ -122,7 +122,8 @@ def test_track_two_bodies_from_an_image_folder(tmp_path):
 def test_track_from_a_box(tmp_path, capsys):
     """issue 14: rbot track --init-box X,Y,W,H on an image folder: the first pose is found in the box
     (the drill's box grown by 10 %), and the run tracks on; an empty box is a clear error."""
-    from rbot import RBOT_INTRINSICS as RCAM, Body, TemplateConfig
+    from rbot import RBOT_INTRINSICS as RCAM
+    from rbot import Body, TemplateConfig
     from rbot.bench.dataset import write_frame
     from rbot.bench.render import Renderer
     from rbot.bench.sequence import MovingBackground, random_trajectory

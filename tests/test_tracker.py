@@ -1,14 +1,14 @@
 import numpy as np
 import pytest
+from conftest import render_over_photo, requires_render
 
 import rbot
 from rbot import RBOT_INTRINSICS, InputError, MultiTracker, Tracker, TrackerConfig
+from rbot.bench.metrics import pose_errors
 from rbot.correspondence import Lines, distributions, min_variance, moments, step_function
 from rbot.geometry import exp_so3
 from rbot.histograms import ColorHistograms
-from rbot.bench.metrics import pose_errors
 from rbot.optimizer import apply_update, newton_step, residuals_and_jacobian
-from conftest import render_over_photo, requires_render
 
 CAM = RBOT_INTRINSICS
 

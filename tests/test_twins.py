@@ -1,12 +1,12 @@
 """Silhouette twins (rbot.twins) and how the search at the track chooses between them."""
 import numpy as np
+from conftest import render_over_photo, requires_render
 
 from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
 from rbot.bench.metrics import rotation_error_deg
 from rbot.geometry import exp_so3
 from rbot.pose_search import Candidate
 from rbot.twins import contour_distance, silhouette_twins, turned
-from conftest import render_over_photo, requires_render
 
 CAM = RBOT_INTRINSICS
 FLIP_X = np.diag([1.0, -1.0, -1.0])  # 180 deg about the body x axis: the line through the mug's handle

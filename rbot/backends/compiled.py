@@ -9,7 +9,6 @@ from ..occlusion import OcclusionMap
 from .base import Backend, mean_pose
 from .numpy_ref import valid_projection
 
-
 _NO_DEPTH = np.empty((0, 0))
 
 

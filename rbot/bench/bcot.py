@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from ..camera import Intrinsics
+from ..errors import DatasetError, InputError
 from ..io import split_numbers
 from .dataset import Dataset, _text, exact, format_pose_rows, poses_from_rows, read_frame, read_pose_rows
-from ..errors import DatasetError, InputError
 
 _FRAME = re.compile(r"^(\d+)\.(png|jpg|jpeg)$", re.IGNORECASE)
 

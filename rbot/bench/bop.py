@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from ..camera import Intrinsics
-from .dataset import Dataset, _text, poses_from_rows, read_frame
 from ..errors import DatasetError, InputError
+from .dataset import Dataset, _text, poses_from_rows, read_frame
 
 
 def _load_json(path: Path):

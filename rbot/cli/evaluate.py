@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import math
-
 from pathlib import Path
+
 
 class TrackerFactory:
     """factory(dataset, object, variant) -> tracker for rbot.bench.protocol (templates cached on disk
@@ -178,11 +178,10 @@ def run(args) -> int:
     import numpy as np
 
     from ..bench.dataset import VARIANTS, open_dataset
-    from ..errors import InputError
+    from ..bench.parallel import check_execution
     from ..bench.protocol import MODELED, evaluate, sequences
     from ..bench.report import markdown_table
-
-    from ..bench.parallel import check_execution
+    from ..errors import InputError
 
     check_execution(args.workers, args.scheduler)
     ds = open_dataset(args.root, args.format)

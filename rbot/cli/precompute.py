@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import time
 
+
 def add_parser(sub):
     p = sub.add_parser("precompute", help="compute and cache the sparse viewpoint model of a mesh")
     p.add_argument("mesh", help="mesh file (OBJ, PLY, STL, ...)")
@@ -20,10 +21,9 @@ def add_parser(sub):
 def run(args) -> int:
     from ..body import Body
     from ..errors import InputError, TemplateFileError
+    from ..safefile import check_output_file
     from ..template_generation import generate_templates
     from ..templates import TemplateConfig
-
-    from ..safefile import check_output_file
 
     out_path = check_output_file(args.out, inputs=[args.mesh], what="template file")
     if out_path.suffix.lower() != ".npz":

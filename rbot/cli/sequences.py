@@ -7,6 +7,7 @@ from pathlib import Path
 from .common import BUNDLED, centred_body, unique_names
 from .evaluate import make_tracker_factory
 
+
 def add_render_sequence_parser(sub):
     p = sub.add_parser("render-sequence", help="render RBOT-style sequences with ground truth (pyrender/OSMesa)")
     p.add_argument("root", help="output folder (RBOT layout)")
@@ -33,9 +34,9 @@ def add_render_sequence_parser(sub):
 
 def render_sequence(args) -> int:
     from ..bench.dataset import VARIANTS
-    from ..errors import InputError
     from ..bench.parallel import check_execution
     from ..bench.sequence import SequenceSpec, motion_statistics, write_sequence
+    from ..errors import InputError
 
     check_execution(args.workers, args.scheduler)
     variants = tuple(args.variants or VARIANTS)
@@ -87,10 +88,9 @@ def demo(args) -> int:
 
     from ..bench.dataset import RbotDataset
     from ..bench.protocol import RecordingTracker, run_sequence
-    from ..overlay import VideoWriter, confidence_color, draw_contour, image_strip, label
     from ..bench.sequence import SequenceSpec, write_sequence
-
     from ..errors import InputError
+    from ..overlay import VideoWriter, confidence_color, draw_contour, image_strip, label
     from ..safefile import check_output_dir
 
     if args.frames < 2:

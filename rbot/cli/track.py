@@ -7,6 +7,7 @@ from pathlib import Path
 
 from .common import unique_names
 
+
 def add_parser(sub):
     p = sub.add_parser("track", help="track bodies through a video, an image folder or a live camera")
     p.add_argument("source", nargs="?", default=None, help="video file or folder of images")
@@ -153,15 +154,15 @@ def run(args) -> int:
     import json
 
     from ..body import Body
+    from ..config import PRESETS, TRACK_DEFAULTS
     from ..errors import InputError
     from ..io import FrameSource, read_camera_file, read_pose_file
+    from ..multi import MultiTracker
     from ..overlay import VideoWriter, confidence_color, draw_contour, label
     from ..safefile import atomic_path, check_output_dir, check_output_file
     from ..templates import TemplateConfig, cached_templates
-    from ..config import PRESETS, TRACK_DEFAULTS
-    from ..multi import MultiTracker
-    from .evaluate import parse_settings
     from ..tracker import Tracker
+    from .evaluate import parse_settings
 
     # 1. every argument and path, before any work
     box = None
