@@ -1,4 +1,4 @@
-"""Late corrections (issue 14): no resets, the `rbot track` defaults, and the true pose of frame
+"""Late corrections: no resets, the `rbot track` defaults, and the true pose of frame
 i - DELAY fed to Tracker.correct at frames i = START, START + EVERY, ... (a slow 6-D estimator that
 answers DELAY frames late, every EVERY frames). Reports per object the share of frames within 5 cm /
 5 deg (objects given with --symmetry by the symmetry-aware rotation error), corrections applied /

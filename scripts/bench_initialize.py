@@ -1,4 +1,4 @@
-"""Starting from a box (issue 14): Tracker.initialize on rendered RBOT-style sequences.
+"""Starting from a box: Tracker.initialize on rendered RBOT-style sequences.
 
 For every object x variant x start frame: the projected bounding box of the object at its true
 pose, grown by 10 % about its centre and clipped to the image (what a 2-D detector returns), given

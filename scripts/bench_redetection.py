@@ -1,4 +1,4 @@
-"""Re-detection after the body leaves the image (issue 12): is it found again, and how fast?
+"""Re-detection after the body leaves the image: is it found again, and how fast?
 
 Each scene: a bundled body over a moving photograph, visible and slowly moving for 10 frames, gone
 (out of the image) for --absent frames, then back for 20 frames at a place up to 10 cm across the
@@ -9,7 +9,7 @@ which the body is found again (a frame within 5 cm / 5 deg after it reappears), 
 frames of reappearing (the mug by the rotation of its axis), absent frames the tracker reports as not lost (taken for the body), and
 the time of lost frames.
 
-Usage: .venv/bin/python scripts/bench_redetection.py [--configs defaults global] [--absent 30]
+Usage: .venv/bin/python scripts/bench_redetection.py [--configs defaults plain] [--absent 30]
        [--turns 0 15 30 45] [--seed 0]
 """
 from __future__ import annotations
@@ -31,8 +31,7 @@ from rbot.geometry import exp_so3
 from rbot.templates import cached_templates
 
 ROOT = Path(__file__).resolve().parent.parent
-CONFIGS = {"defaults": dict(TRACK_DEFAULTS), "global": dict(TRACK_DEFAULTS, global_search=True),
-           "plain": {}}
+CONFIGS = {"defaults": dict(TRACK_DEFAULTS), "plain": {}}
 VISIBLE, BACK = 10, 20
 # judged by the rotation of its axis (a body of revolution): the z line through its cylinder's centre
 SYMMETRY = {"mug": ((0.0, 0.0, 1.0), (-0.02465, 0.0, 0.0))}
@@ -93,7 +92,7 @@ def run(tracker, frames, poses, axis=None):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--configs", nargs="+", default=["defaults", "global"], choices=sorted(CONFIGS))
+    ap.add_argument("--configs", nargs="+", default=["defaults", "plain"], choices=sorted(CONFIGS))
     ap.add_argument("--absent", type=int, default=30)
     ap.add_argument("--turns", nargs="+", type=float, default=[0.0, 15.0, 30.0, 45.0])
     ap.add_argument("--seed", type=int, default=0)

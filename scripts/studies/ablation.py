@@ -2,7 +2,7 @@
 resets, with the symmetry-aware success, loss detection against the silhouette IoU and the cost of
 lost frames.
 
-Usage: .venv/bin/python scripts/ablation.py ROOT [--variants ...] [--frame-step 1] [--symmetry mug=z@-0.02465,0,0]
+Usage: .venv/bin/python scripts/studies/ablation.py ROOT [--variants ...] [--frame-step 1] [--symmetry mug=z@-0.02465,0,0]
        [--configs plain defaults ...] [--out table.md]
 Configurations (TrackerConfig overrides) are named in CONFIGS below.
 """
@@ -20,10 +20,11 @@ from rbot.cli.evaluate import make_scorer_factory, parse_symmetry
 from rbot.config import TRACK_DEFAULTS
 
 PR = dict(motion_prediction=True, recovery=True)
-# "defaults" below: rbot track's defaults (rbot.config.TRACK_DEFAULTS); PREVIOUS: the defaults before the
-# wide basin for fast frames (PR, normalised confidence with the reference separability, 16 bins), on
-# which the rows measured then are built
-PREVIOUS = dict(PR, normalised_confidence=True, n_bins=16, reference_separability=True)
+# "rbot track defaults": rbot.config.TRACK_DEFAULTS. BASIN: the defaults without the wide basin for fast
+# frames, the restart and the search (prediction, recovery, normalised confidence with the reference
+# separability, 16 bins), on which the rows of the wide-basin table are built. Options measured and not
+# adopted were removed from TrackerConfig; their configurations run on commit ce12419.
+BASIN = dict(PR, normalised_confidence=True, n_bins=16, reference_separability=True)
 CONFIGS = {
     "plain": {},
     "plain, 16 bins": dict(n_bins=16),
@@ -31,52 +32,29 @@ CONFIGS = {
     "prediction + recovery": PR,
     "+ normalised confidence": dict(PR, normalised_confidence=True),
     "+ normalised confidence, 16 bins": dict(PR, normalised_confidence=True, n_bins=16),
-    "+ normalised confidence, global search": dict(PR, normalised_confidence=True, global_search=True),
-    "+ normalised confidence, 16 bins, global search": dict(PR, normalised_confidence=True, n_bins=16,
-                                                            global_search=True),
-    "+ normalised confidence, 16 bins, reference separability": PREVIOUS,
-    "defaults, 10 correspondence iterations": dict(PREVIOUS, n_corr_iterations=10),
-    "defaults, scales 7 5 2 2 1": dict(PREVIOUS, scales=(7, 5, 2, 2, 1)),
-    "defaults, scales 7 5 2 2 1, 10 correspondence iterations": dict(PREVIOUS, scales=(7, 5, 2, 2, 1),
+    "+ normalised confidence, 16 bins, reference separability": BASIN,
+    "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(BASIN, lost_threshold=0.6),
+    "defaults, 10 correspondence iterations": dict(BASIN, n_corr_iterations=10),
+    "defaults, scales 7 5 2 2 1": dict(BASIN, scales=(7, 5, 2, 2, 1)),
+    "defaults, scales 7 5 2 2 1, 10 correspondence iterations": dict(BASIN, scales=(7, 5, 2, 2, 1),
                                                                      n_corr_iterations=10),
-    "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(PREVIOUS, lost_threshold=0.6),
-    "defaults, wide basin above 30 px": dict(PREVIOUS, fast_motion_px=30.0, fast_motion_scales=(7, 5, 2, 2, 1),
+    "defaults, wide basin above 20 px": dict(BASIN, fast_motion_px=20.0, fast_motion_scales=(7, 5, 2, 2, 1),
                                              fast_motion_iterations=10),
-    "defaults, wide basin above 40 px": dict(PREVIOUS, fast_motion_px=40.0, fast_motion_scales=(7, 5, 2, 2, 1),
+    "defaults, wide basin above 30 px": dict(BASIN, fast_motion_px=30.0, fast_motion_scales=(7, 5, 2, 2, 1),
                                              fast_motion_iterations=10),
-    "defaults, wide basin above 50 px": dict(PREVIOUS, fast_motion_px=50.0, fast_motion_scales=(7, 5, 2, 2, 1),
+    "defaults, wide basin above 40 px": dict(BASIN, fast_motion_px=40.0, fast_motion_scales=(7, 5, 2, 2, 1),
                                              fast_motion_iterations=10),
-    "defaults, wide basin above 20 px": dict(PREVIOUS, fast_motion_px=20.0, fast_motion_scales=(7, 5, 2, 2, 1),
+    "defaults, wide basin above 50 px": dict(BASIN, fast_motion_px=50.0, fast_motion_scales=(7, 5, 2, 2, 1),
                                              fast_motion_iterations=10),
     "defaults, wider basin (scales 9 7 5 2 1, 12 iterations) above 30 px": dict(
-        PREVIOUS, fast_motion_px=30.0, fast_motion_scales=(9, 7, 5, 2, 1), fast_motion_iterations=12),
+        BASIN, fast_motion_px=30.0, fast_motion_scales=(9, 7, 5, 2, 1), fast_motion_iterations=12),
     "rbot track defaults": dict(TRACK_DEFAULTS),
-    "defaults without the restart (the fourth session's)": dict(TRACK_DEFAULTS, restart_threshold=0.0, search_every=0),
-    "defaults without the search (the fifth session's)": dict(TRACK_DEFAULTS, search_every=0),
-    "defaults without the twins (the sixth session's)": dict(TRACK_DEFAULTS, search_twins=False),
-    "defaults + the mean pose of the last 2 iterations on frames >= 0.9": dict(TRACK_DEFAULTS, average_last=2),
-    "defaults + the mean of the last 2 iterations ungated": dict(TRACK_DEFAULTS, average_last=2,
-                                                               average_min_confidence=0.0),
-    "defaults + the mean of the last 4 iterations ungated": dict(TRACK_DEFAULTS, average_last=4,
-                                                              average_min_confidence=0.0),
-    "defaults + the global Newton step only in the last iteration": dict(TRACK_DEFAULTS, global_only_last=1),
-    "defaults + the global Newton step only in the last 2 iterations": dict(TRACK_DEFAULTS, global_only_last=2),
-    "defaults, prior 500 / 50000": dict(TRACK_DEFAULTS, prior_rotation=500.0, prior_translation=50000.0),
-    "defaults, prior 2000 / 200000": dict(TRACK_DEFAULTS, prior_rotation=2000.0, prior_translation=200000.0),
-    "defaults, prior 4000 / 400000": dict(TRACK_DEFAULTS, prior_rotation=4000.0, prior_translation=400000.0),
-    "defaults, prior 10000 / 1000000": dict(TRACK_DEFAULTS, prior_rotation=10000.0, prior_translation=1000000.0),
-    "defaults, second opinion below 0.7": dict(TRACK_DEFAULTS, doubt_threshold=0.7),
-    "defaults, second opinion below 0.8": dict(TRACK_DEFAULTS, doubt_threshold=0.8),
+    "defaults without the restart and the search": dict(TRACK_DEFAULTS, restart_threshold=0.0, search_every=0),
+    "defaults without the search": dict(TRACK_DEFAULTS, search_every=0),
+    "defaults without the twins": dict(TRACK_DEFAULTS, search_twins=False),
     "defaults, restart below 0.8": dict(TRACK_DEFAULTS, restart_threshold=0.8),
-    "defaults, restart below 0.85": dict(TRACK_DEFAULTS, restart_threshold=0.85),
-    "defaults, restart below 0.85, every start": dict(TRACK_DEFAULTS, restart_threshold=0.85, restart_min_px=0.0),
-    "defaults, restart below 0.85, predicted 5 px or more": dict(TRACK_DEFAULTS, restart_threshold=0.85,
-                                                                 restart_min_px=5.0),
     "defaults, restart below 0.9": dict(TRACK_DEFAULTS, restart_threshold=0.9),
-    "defaults, restart also on a drop of 0.03": dict(TRACK_DEFAULTS, restart_drop=0.03),
-    "defaults, restart also on a drop of 0.06": dict(TRACK_DEFAULTS, restart_drop=0.06),
     "defaults, search every 10 frames below 0.9": dict(TRACK_DEFAULTS, search_every=10, search_below=0.9),
-    "defaults, search every 5 frames below 0.9": dict(TRACK_DEFAULTS, search_every=5, search_below=0.9),
     "defaults, search every 10 frames below 0.95": dict(TRACK_DEFAULTS, search_every=10, search_below=0.95),
 }
 

@@ -1,4 +1,4 @@
-"""Loss signals against silhouette-wrong frames (issue 12, item 4): what a frame-level loss detector
+"""Loss signals against silhouette-wrong frames: what a frame-level loss detector
 could see. Each sequence is tracked from the truth at frame 0 without resets for its first
 --frames frames with the `rbot track` defaults; at every frame, with the colour model as the
 tracker left it, the script records the tracker's confidence and lost flag, the projected-silhouette
@@ -15,7 +15,7 @@ are flagged (the bar's false-alarm rate), its AUC, and the share of wrong frames
 tracked pose explains the frame at least as well as the truth (dense contrast within 0.02 of the
 truth's or above): on those, no signal of the image under this colour model can prefer the truth.
 
-Usage: .venv/bin/python scripts/loss_signals.py ROOT [--frames 400] [--symmetry mug=z@-0.02465,0,0 ...]
+Usage: .venv/bin/python scripts/studies/loss_signals.py ROOT [--frames 400] [--symmetry mug=z@-0.02465,0,0 ...]
        [--objects drill mug] [--variants a_regular ...]
 """
 from __future__ import annotations
@@ -96,7 +96,7 @@ def main():
     factory = make_tracker_factory("srt3d", **TRACK_DEFAULTS)
     scorers = make_scorer_factory(symmetry=parse_symmetry(args.symmetry))
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, date "
-          f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/loss_signals.py {args.root} "
+          f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/studies/loss_signals.py {args.root} "
           f"--frames {args.frames}{''.join(' --symmetry ' + s for s in args.symmetry)}`; variants {args.variants}")
     pct = f"{100 * args.false_alarms:g} %"
     print(f"\n| object | frames | failed (5 cm / 5 deg) | of them silhouette-right (IoU >= {IOU_WRONG}) | "

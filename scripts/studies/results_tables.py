@@ -1,5 +1,5 @@
 """Print the success tables of `rbot evaluate` report folders (results.json) as markdown, for
-docs/results.md.  Usage: .venv/bin/python scripts/results_tables.py DIR [DIR ...]"""
+docs/results.md.  Usage: .venv/bin/python scripts/studies/results_tables.py DIR [DIR ...]"""
 import json
 import sys
 from pathlib import Path

@@ -1,7 +1,7 @@
 """How far is each frame's pose from (a) the previous pose and (b) the constant-velocity prediction
 from the two previous poses, on a trajectory file, at frame steps 1..4 (ground truth only).
 
-Usage: .venv/bin/python scripts/prediction_error.py data/rbot_step1/poses_first.txt
+Usage: .venv/bin/python scripts/studies/prediction_error.py data/rbot_step1/poses_first.txt
 """
 import sys
 

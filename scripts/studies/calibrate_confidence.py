@@ -1,7 +1,7 @@
 """Calibrate the `lost` threshold: label each frame failed or not by the 5 cm / 5 deg rule and
 report, per threshold, the fraction of failures flagged lost and of good frames wrongly flagged.
 
-Usage: .venv/bin/python scripts/calibrate_confidence.py RESULTS_DIR [RESULTS_DIR ...] [--out docs/confidence.png]
+Usage: .venv/bin/python scripts/studies/calibrate_confidence.py RESULTS_DIR [RESULTS_DIR ...] [--out docs/confidence.png]
 RESULTS_DIR: folders written by `rbot evaluate` (their per_frame.csv). Best read from runs with the
 no-reset protocol (--no-resets), where failures last, or the RBOT protocol, where each failure is
 one frame.

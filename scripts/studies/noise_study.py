@@ -1,6 +1,6 @@
 """Success and confidence against image noise: sigma 0, 10, 25, 40 grey levels, blur after or before the noise.
 
-Usage: .venv/bin/python scripts/noise_study.py WORKDIR [--frames 300] [--out docs/results/noise]
+Usage: .venv/bin/python scripts/studies/noise_study.py WORKDIR [--frames 300] [--out docs/results/noise]
 Renders (once, resumable) the c_noisy variant of the bundled meshes for every condition into
 WORKDIR/<condition>, runs the RBOT protocol with the plain SRT3D preset and with the `rbot track`
 defaults (and with the previous defaults, prediction + recovery), and writes a table (noise.md) and a plot (noise.png): success

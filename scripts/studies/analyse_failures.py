@@ -2,7 +2,7 @@
 rotation failed, the axis of the rotation error in the body frame, the inter-frame motion there,
 and how the confidence of failed and good frames compare.
 
-Usage: .venv/bin/python scripts/analyse_failures.py ROOT OBJECT [--variant a_regular] [--preset srt3d]
+Usage: .venv/bin/python scripts/studies/analyse_failures.py ROOT OBJECT [--variant a_regular] [--preset srt3d]
        [--axis 0 0 1]   (a body axis to compare the rotation-error axis with, e.g. a symmetry axis)
 """
 from __future__ import annotations
