@@ -5,7 +5,8 @@ answers DELAY frames late, every EVERY frames). Reports per object the share of 
 refused, and the cost of a correction call.
 
 Usage: .venv/bin/python scripts/bench_corrections.py ROOT [--delay 10] [--every 30] [--force] [--always-retrack]
-       [--correction-frames N] [--set FIELD=VALUE ...] [--variants a_regular b_dynamiclight c_noisy d_occlusion] [--symmetry mug=z ...] [--frames N]
+       [--correction-frames N] [--set SECTION.FIELD=VALUE ...] [--variants a_regular b_dynamiclight c_noisy d_occlusion]
+       [--symmetry mug=z ...] [--frames N]
 """
 from __future__ import annotations
 
@@ -60,31 +61,35 @@ def main():
                          "give other schedules of the same frames, to average out the chaos of runs without resets")
     ap.add_argument("--force", action="store_true")
     ap.add_argument("--correction-frames", type=int, default=0,
-                    help="TrackerConfig.correction_frames: frames kept to re-track from a correction")
+                    help="corrections.kept_frames: frames kept to re-track from a correction")
     ap.add_argument("--frames", type=int, default=None)
     ap.add_argument("--always-retrack", action="store_true",
                     help="no correction is 'trusted' (rbot.corrections.TRUSTED_M / TRUSTED_DEG set to 0): every one "
                          "takes the re-tracking path, to time it on ~100 corrections instead of ~10 (changes the "
                          "poses: the shares it prints are not the defaults')")
-    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="a TrackerConfig field on top of the rbot track defaults (repeatable)")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                    help="a TrackerConfig parameter on top of the rbot track defaults, e.g. motion.fast_px=0 "
+                         "(repeatable)")
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
     ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS[@X,Y,Z][:N]")
     ap.add_argument("--objects", nargs="+", default=None, help="only these objects (default: all)")
     args = ap.parse_args()
     if args.first is not None and args.first < args.delay:
-        ap.error(f"--first {args.first}: the first correction is for frame first - delay, so --first must be >= --delay")
+        ap.error(f"--first {args.first}: the first correction is for frame first - delay, so --first must be "
+                 ">= --delay")
     if args.always_retrack:
         corrections.TRUSTED_M = corrections.TRUSTED_DEG = 0.0
     ds = RbotDataset(args.root)
     symmetry = parse_symmetry(args.symmetry)
-    factory = make_tracker_factory("srt3d", **dict(TRACK_DEFAULTS, correction_frames=args.correction_frames,
+    kept = {"corrections.kept_frames": args.correction_frames}
+    factory = make_tracker_factory("srt3d", **dict(TRACK_DEFAULTS, **kept,
                                                    **parse_settings(args.set)))
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, date "
           f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/bench_corrections.py {args.root} "
           f"--delay {args.delay} --every {args.every}{'' if args.first is None else f' --first {args.first}'} "
           f"--correction-frames {args.correction_frames}"
-          f"{' --force' if args.force else ''}{' --always-retrack' if args.always_retrack else ''}{''.join(' --set ' + s for s in args.set)}"
+          f"{' --force' if args.force else ''}{' --always-retrack' if args.always_retrack else ''}"
+          f"{''.join(' --set ' + s for s in args.set)}"
           f"{''.join(' --symmetry ' + s for s in args.symmetry)}`; variants {args.variants}")
     print("| object | no corrections | with corrections | applied / refused | cost per correction median / max (ms) | "
           "re-tracking ones: count, median / max (ms) |\n|---|---|---|---|---|---|")

@@ -99,11 +99,13 @@ def main():
           "|---|---|---|---|---|---|---|")
     tot_ok = tot_n = 0
     for obj, ok, ok_sym, am, n, amb, alt, et, etr, med, mx, sym in rows:
-        print(f"| {obj}{' (symmetric)' if sym else ''} | {ok} / {n} | {ok_sym if sym else ok} / {n} | {am} / {n} | {amb} ({alt}) | "
+        print(f"| {obj}{' (symmetric)' if sym else ''} | {ok} / {n} | {ok_sym if sym else ok} / {n} | {am} / {n} | "
+              f"{amb} ({alt}) | "
               f"{et} / {etr} | {med:.2f} / {mx:.2f} |")
         if not sym:
             tot_ok, tot_n = tot_ok + ok, tot_n + n
-    print(f"\nNon-symmetric objects: {tot_ok} of {tot_n} starts within 5 cm / 5 deg ({100 * tot_ok / max(tot_n, 1):.1f} %).")
+    share = 100 * tot_ok / max(tot_n, 1)
+    print(f"\nNon-symmetric objects: {tot_ok} of {tot_n} starts within 5 cm / 5 deg ({share:.1f} %).")
 
 
 if __name__ == "__main__":

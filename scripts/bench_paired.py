@@ -3,7 +3,8 @@ trackers on the same frames, their track() calls alternated (A B, then B A on th
 that the drift of this VM's speed (up to 2x within minutes) falls on both alike. Reports the mean
 and median per-frame difference with a bootstrap 95 % interval.
 
-Usage: .venv/bin/python scripts/bench_paired.py ROOT [--a plain|defaults-no-restart|defaults-no-search|defaults-no-twins]
+Usage: .venv/bin/python scripts/bench_paired.py ROOT
+       [--a plain|defaults-no-restart|defaults-no-search|defaults-no-twins]
        [--b prediction|defaults|two-bodies|two-trackers] [--frames 200] [--passes 3] [--threads N] [--variant c_noisy]
 ROOT: rendered RBOT-style sequences (a_regular of every object, or --variant; for --b two-bodies the d_occlusion
 frames, A one body and B a MultiTracker of the body and the occluder, as d_occlusion_modeled; for
@@ -27,10 +28,10 @@ from rbot.bench.dataset import RbotDataset
 from rbot.cli import make_tracker_factory
 from rbot.config import TRACK_DEFAULTS
 
-CONFIGS = {"plain": {}, "prediction": dict(motion_prediction=True), "defaults": dict(TRACK_DEFAULTS),
-           "defaults-no-restart": dict(TRACK_DEFAULTS, restart_threshold=0.0, search_every=0),
-           "defaults-no-search": dict(TRACK_DEFAULTS, search_every=0),
-           "defaults-no-twins": dict(TRACK_DEFAULTS, search_twins=False)}
+CONFIGS = {"plain": {}, "prediction": {"motion.prediction": True}, "defaults": dict(TRACK_DEFAULTS),
+           "defaults-no-restart": {**TRACK_DEFAULTS, "restart.threshold": 0.0, "search.every": 0},
+           "defaults-no-search": {**TRACK_DEFAULTS, "search.every": 0},
+           "defaults-no-twins": {**TRACK_DEFAULTS, "search.twins": False}}
 
 
 class _Independent:
@@ -109,7 +110,8 @@ def main():
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"date {time.strftime('%Y-%m-%d %H:%M')}; {args.passes} passes x {len(ds.objects)} objects x "
           f"{args.frames - 21} timed frames")
-    print(f"| configuration | mean ms | median ms |\n|---|---|---|\n| {args.a} | {ta.mean():.3f} | {np.median(ta):.3f} |\n"
+    print("| configuration | mean ms | median ms |\n|---|---|---|\n"
+          f"| {args.a} | {ta.mean():.3f} | {np.median(ta):.3f} |\n"
           f"| {args.b} | {tb.mean():.3f} | {np.median(tb):.3f} |")
     print(f"{args.b} - {args.a} per frame: mean {d.mean():+.3f} ms (95 % bootstrap interval "
           f"{np.percentile(boot, 2.5):+.3f} .. {np.percentile(boot, 97.5):+.3f}), median {np.median(d):+.3f} ms; "

@@ -4,7 +4,8 @@ sequences as rbot. Run in the peers' environment (bash scripts/setup_peers.sh):
     .venv-peers/bin/python scripts/bench_peers.py ROOT [--frames 300] [--variants a_regular ...]
         [--out docs/results/peers.json]
 
-Each tracker gets the previous pose, refines it on the frame (one call: more iterations drift further, measured), and is reset to
+Each tracker gets the previous pose, refines it on the frame (one call: more iterations drift further,
+measured), and is reset to
 the ground truth on failure, exactly as rbot is (rbot.bench.protocol.run_sequence).
 """
 from __future__ import annotations

@@ -28,7 +28,7 @@ from rbot.bench.dataset import RbotDataset
 from rbot.cli import make_tracker_factory
 from rbot.config import TRACK_DEFAULTS
 ds = RbotDataset(sys.argv[2]); n = int(sys.argv[3]); cfg = sys.argv[4]
-ov = {"plain": {}, "prediction": dict(motion_prediction=True), "defaults": dict(TRACK_DEFAULTS)}[cfg]
+ov = {"plain": {}, "prediction": {"motion.prediction": True}, "defaults": dict(TRACK_DEFAULTS)}[cfg]
 fac = make_tracker_factory("srt3d", **ov); gt = ds.poses_first
 ms = []
 for o in ds.objects:

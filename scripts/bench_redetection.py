@@ -6,7 +6,8 @@ image from where it left, +-10 % in depth, turned by 0, 15, 30 or 45 deg about a
 moving slowly again. The tracker runs without resets from the true pose of frame 0 (the caller
 passes back the pose the tracker returned, as a user would). Reported per configuration: scenes in
 which the body is found again (a frame within 5 cm / 5 deg after it reappears), found within 10
-frames of reappearing (the mug by the rotation of its axis), absent frames the tracker reports as not lost (taken for the body), and
+frames of reappearing (the mug by the rotation of its axis), absent frames the tracker reports as not lost
+(taken for the body), and
 the time of lost frames.
 
 Usage: .venv/bin/python scripts/bench_redetection.py [--configs defaults plain] [--absent 30]
@@ -105,7 +106,7 @@ def main():
     scenes = []
     for n in names:
         renderer = Renderer(cam, [bodies[n]])
-        for k, turn in enumerate(args.turns):
+        for turn in args.turns:
             poses = scene(rng, turn, args.absent)
             bg = MovingBackground(cam, len(poses), seed=args.seed * 100 + len(scenes))
             frames = [renderer.render([T], background=bg.frame(i), masks=False).rgb for i, T in enumerate(poses)]
@@ -119,7 +120,8 @@ def main():
     for c in args.configs:
         found, quick, delays, taken, lost_ms, per = 0, 0, [], 0, [], []
         for n, turn, frames, poses in scenes:
-            f, d, tk, ms = run(Tracker(templates[n], cam, TrackerConfig(**CONFIGS[c])), frames, poses, SYMMETRY.get(n))
+            tracker = Tracker(templates[n], cam, TrackerConfig.srt3d(CONFIGS[c]))
+            f, d, tk, ms = run(tracker, frames, poses, SYMMETRY.get(n))
             found += f
             quick += f and d <= 10
             delays += [d] if f else []

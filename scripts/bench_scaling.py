@@ -85,7 +85,7 @@ def main():
     from rbot import TrackerConfig
 
     for n_lines in (100, 200, 400):
-        tr = Tracker(tpl["drill"], cam, TrackerConfig(n_lines=n_lines))
+        tr = Tracker(tpl["drill"], cam, TrackerConfig.srt3d({"lines.n_lines": n_lines}))
         tr.reset(frames[0], traj[0])
         T, ms = traj[0], []
         for i in range(1, n):
@@ -155,7 +155,7 @@ def main():
 
     lines += ["| image size | median ms/frame | success |", "|---|---|---|"]
     lines += [f"| {a} | {b:.2f} | {100 * c:.0f} % |" for a, b, c in results["image size"]]
-    lines += ["", "| lines per frame (n_lines) | median ms/frame |", "|---|---|"]
+    lines += ["", "| lines per frame (lines.n_lines) | median ms/frame |", "|---|---|"]
     lines += [f"| {a} | {b:.2f} |" for a, b in results["points per view"]]
     lines += ["", "| bodies | MultiTracker (occlusion) ms | independent trackers, sequential ms | "
               "independent trackers, one thread each ms |", "|---|---|---|---|"]

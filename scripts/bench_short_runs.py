@@ -47,8 +47,9 @@ def main():
     ap.add_argument("root")
     ap.add_argument("--length", type=int, default=200, help="frames per run (without --resets)")
     ap.add_argument("--resets", action="store_true", help="the RBOT protocol over whole sequences instead")
-    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="a TrackerConfig field on top of the rbot track defaults (repeatable)")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                    help="a TrackerConfig parameter on top of the rbot track defaults, e.g. motion.fast_px=0 "
+                         "(repeatable)")
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
     ap.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS[@X,Y,Z][:N]")
     ap.add_argument("--objects", nargs="+", default=None)
@@ -62,7 +63,8 @@ def main():
           f"{time.strftime('%Y-%m-%d %H:%M')}. Command: `.venv/bin/python scripts/bench_short_runs.py {args.root}"
           f"{' --resets' if args.resets else f' --length {args.length}'}{''.join(' --set ' + s for s in args.set)}"
           f"{''.join(' --symmetry ' + s for s in args.symmetry)}`; variants {args.variants}")
-    print("| object | runs | success | rotation error median (deg) | translation error median (cm) |\n|---|---|---|---|---|")
+    print("| object | runs | success | rotation error median (deg) | translation error median (cm) |\n"
+          "|---|---|---|---|---|")
     every = [[], [], []]
     for obj in args.objects or ds.objects:
         got, n_runs = [[], [], []], 0

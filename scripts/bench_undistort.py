@@ -45,7 +45,7 @@ def main():
         cam = Intrinsics(0.9 * w, 0.9 * w, w / 2 - 0.5, h / 2 - 0.5, w, h, DIST)
         u = Undistorter(cam)
         frame = rng.integers(0, 256, (h, w, 3), np.uint8)
-        med, p95 = stats(lambda: u(frame))
+        med, p95 = stats(lambda u=u, frame=frame: u(frame))
         print(f"| {w}x{h} | {med:.2f} / {p95:.2f} |")
     from conftest import MESHES, render_over_photo
 
@@ -61,7 +61,7 @@ def main():
     for name, c in (("pinhole intrinsics", RBOT_INTRINSICS), ("with distortion (undistorts each frame)", cam)):
         tr = Tracker(t, c)
         tr.reset(frame, T)
-        med, p95 = stats(lambda: tr.track(frame, T))
+        med, p95 = stats(lambda tr=tr: tr.track(frame, T))
         print(f"| {name} | {med:.2f} / {p95:.2f} |")
 
 

@@ -37,8 +37,10 @@ def lbracket():
     return _finish([
         _part(box([0.12, 0.02, 0.04]), g, translation_matrix([0.0, 0.0, 0.0])),
         _part(box([0.02, 0.08, 0.04]), g, translation_matrix([-0.05, 0.04, 0.0])),
-        _part(cylinder(0.012, 0.03, sections=40), g, translation_matrix([0.04, 0.02, 0.0]) @ rotation_matrix(np.pi / 2, [1, 0, 0])),
-        _part(box([0.03, 0.03, 0.01]), g, translation_matrix([-0.03, 0.02, 0.015]) @ rotation_matrix(np.pi / 4, [0, 0, 1])),
+        _part(cylinder(0.012, 0.03, sections=40), g,
+              translation_matrix([0.04, 0.02, 0.0]) @ rotation_matrix(np.pi / 2, [1, 0, 0])),
+        _part(box([0.03, 0.03, 0.01]), g,
+              translation_matrix([-0.03, 0.02, 0.015]) @ rotation_matrix(np.pi / 4, [0, 0, 1])),
     ])
 
 

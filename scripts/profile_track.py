@@ -51,7 +51,7 @@ def main():
     st = pstats.Stats(prof)
     total = sum(v[2] for v in st.stats.values())
     groups = {"compiled kernels": 0.0, "numpy / builtins": 0.0, "rbot Python glue": 0.0}
-    for (fn, _, name), v in st.stats.items():
+    for (fn, _, _name), v in st.stats.items():
         tt = v[2]
         if "_kernels.py" in fn:
             groups["compiled kernels"] += tt
@@ -64,7 +64,7 @@ def main():
         print(f"| {k} | {100 * v / total:.0f} % |")
     print(f"\ntop {args.top} functions by own time (ms per frame):\n| function | ms/frame |\n|---|---|")
     rows = sorted(st.stats.items(), key=lambda kv: -kv[1][2])[: args.top]
-    for (fn, line, name), v in rows:
+    for (fn, _line, name), v in rows:
         print(f"| {Path(fn).name}:{name} | {1000 * v[2] / 300:.3f} |")
 
 

@@ -2,7 +2,8 @@
 resets, with the symmetry-aware success, loss detection against the silhouette IoU and the cost of
 lost frames.
 
-Usage: .venv/bin/python scripts/studies/ablation.py ROOT [--variants ...] [--frame-step 1] [--symmetry mug=z@-0.02465,0,0]
+Usage: .venv/bin/python scripts/studies/ablation.py ROOT [--variants ...] [--frame-step 1]
+       [--symmetry mug=z@-0.02465,0,0]
        [--configs plain defaults ...] [--out table.md]
 Configurations (TrackerConfig overrides) are named in CONFIGS below.
 """
@@ -19,43 +20,47 @@ from rbot.cli import make_tracker_factory
 from rbot.cli.evaluate import make_scorer_factory, parse_symmetry
 from rbot.config import TRACK_DEFAULTS
 
-PR = dict(motion_prediction=True, recovery=True)
+PR = {"motion.prediction": True, "recovery.enabled": True}
 # "rbot track defaults": rbot.config.TRACK_DEFAULTS. BASIN: the defaults without the wide basin for fast
 # frames, the restart and the search (prediction, recovery, normalised confidence with the reference
 # separability, 16 bins), on which the rows of the wide-basin table are built. Options measured and not
 # adopted were removed from TrackerConfig; their configurations run on commit ce12419.
-BASIN = dict(PR, normalised_confidence=True, n_bins=16, reference_separability=True)
+NORM = {"confidence.normalised": True}
+BASIN = {**PR, **NORM, "histograms.n_bins": 16, "confidence.reference_separability": True}
+NO_SEARCH = {"search.every": 0}
+
+
+def _wide(px, scales=(7, 5, 2, 2, 1), iterations=10):
+    return {**BASIN, "motion.fast_px": px, "motion.fast_scales": scales, "motion.fast_iterations": iterations}
+
+
 CONFIGS = {
     "plain": {},
-    "plain, 16 bins": dict(n_bins=16),
-    "plain, normalised confidence": dict(normalised_confidence=True),
+    "plain, 16 bins": {"histograms.n_bins": 16},
+    "plain, normalised confidence": NORM,
     "prediction + recovery": PR,
-    "+ normalised confidence": dict(PR, normalised_confidence=True),
-    "+ normalised confidence, 16 bins": dict(PR, normalised_confidence=True, n_bins=16),
+    "+ normalised confidence": {**PR, **NORM},
+    "+ normalised confidence, 16 bins": {**PR, **NORM, "histograms.n_bins": 16},
     "+ normalised confidence, 16 bins, reference separability": BASIN,
-    "+ normalised confidence, 16 bins, reference separability, lost below 0.6": dict(BASIN, lost_threshold=0.6),
-    "defaults, 10 correspondence iterations": dict(BASIN, n_corr_iterations=10),
-    "defaults, scales 7 5 2 2 1": dict(BASIN, scales=(7, 5, 2, 2, 1)),
-    "defaults, scales 7 5 2 2 1, 10 correspondence iterations": dict(BASIN, scales=(7, 5, 2, 2, 1),
-                                                                     n_corr_iterations=10),
-    "defaults, wide basin above 20 px": dict(BASIN, fast_motion_px=20.0, fast_motion_scales=(7, 5, 2, 2, 1),
-                                             fast_motion_iterations=10),
-    "defaults, wide basin above 30 px": dict(BASIN, fast_motion_px=30.0, fast_motion_scales=(7, 5, 2, 2, 1),
-                                             fast_motion_iterations=10),
-    "defaults, wide basin above 40 px": dict(BASIN, fast_motion_px=40.0, fast_motion_scales=(7, 5, 2, 2, 1),
-                                             fast_motion_iterations=10),
-    "defaults, wide basin above 50 px": dict(BASIN, fast_motion_px=50.0, fast_motion_scales=(7, 5, 2, 2, 1),
-                                             fast_motion_iterations=10),
-    "defaults, wider basin (scales 9 7 5 2 1, 12 iterations) above 30 px": dict(
-        BASIN, fast_motion_px=30.0, fast_motion_scales=(9, 7, 5, 2, 1), fast_motion_iterations=12),
+    "+ normalised confidence, 16 bins, reference separability, lost below 0.6": {**BASIN,
+                                                                                "confidence.lost_threshold": 0.6},
+    "defaults, 10 correspondence iterations": {**BASIN, "optimizer.n_corr_iterations": 10},
+    "defaults, scales 7 5 2 2 1": {**BASIN, "lines.scales": (7, 5, 2, 2, 1)},
+    "defaults, scales 7 5 2 2 1, 10 correspondence iterations": {**BASIN, "lines.scales": (7, 5, 2, 2, 1),
+                                                                 "optimizer.n_corr_iterations": 10},
+    "defaults, wide basin above 20 px": _wide(20.0),
+    "defaults, wide basin above 30 px": _wide(30.0),
+    "defaults, wide basin above 40 px": _wide(40.0),
+    "defaults, wide basin above 50 px": _wide(50.0),
+    "defaults, wider basin (scales 9 7 5 2 1, 12 iterations) above 30 px": _wide(30.0, (9, 7, 5, 2, 1), 12),
     "rbot track defaults": dict(TRACK_DEFAULTS),
-    "defaults without the restart and the search": dict(TRACK_DEFAULTS, restart_threshold=0.0, search_every=0),
-    "defaults without the search": dict(TRACK_DEFAULTS, search_every=0),
-    "defaults without the twins": dict(TRACK_DEFAULTS, search_twins=False),
-    "defaults, restart below 0.8": dict(TRACK_DEFAULTS, restart_threshold=0.8),
-    "defaults, restart below 0.9": dict(TRACK_DEFAULTS, restart_threshold=0.9),
-    "defaults, search every 10 frames below 0.9": dict(TRACK_DEFAULTS, search_every=10, search_below=0.9),
-    "defaults, search every 10 frames below 0.95": dict(TRACK_DEFAULTS, search_every=10, search_below=0.95),
+    "defaults without the restart and the search": {**TRACK_DEFAULTS, "restart.threshold": 0.0, **NO_SEARCH},
+    "defaults without the search": {**TRACK_DEFAULTS, **NO_SEARCH},
+    "defaults without the twins": {**TRACK_DEFAULTS, "search.twins": False},
+    "defaults, restart below 0.8": {**TRACK_DEFAULTS, "restart.threshold": 0.8},
+    "defaults, restart below 0.9": {**TRACK_DEFAULTS, "restart.threshold": 0.9},
+    "defaults, search every 10 frames below 0.9": {**TRACK_DEFAULTS, "search.every": 10, "search.below": 0.9},
+    "defaults, search every 10 frames below 0.95": {**TRACK_DEFAULTS, "search.every": 10, "search.below": 0.95},
 }
 
 
@@ -64,7 +69,9 @@ def main():
     ap.add_argument("root")
     ap.add_argument("--variants", nargs="+", default=["a_regular", "b_dynamiclight", "c_noisy", "d_occlusion"])
     ap.add_argument("--frame-step", type=int, default=1)
-    ap.add_argument("--symmetry", action="append", default=None, help="OBJECT=AXIS[@X,Y,Z][:N] (repeatable; default mug=z@-0.02465,0,0: the bundled mug's cylinder axis)")
+    ap.add_argument("--symmetry", action="append", default=None,
+                    help="OBJECT=AXIS[@X,Y,Z][:N] (repeatable; default mug=z@-0.02465,0,0: the bundled mug's "
+                         "cylinder axis)")
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS))
     ap.add_argument("--out", default=None)
     args = ap.parse_args()

@@ -35,7 +35,8 @@ def main():
     conf = np.array([x.confidence for x in k.results])
     fail = ~succ
     print(f"{args.object}/{args.variant}: success {100 * succ.mean():.1f} %, {fail.sum()} failures")
-    print(f"  failures by rotation only: {(fail & (et <= 50)).sum()}, by translation (> 5 cm): {(fail & (et > 50)).sum()}")
+    print(f"  failures by rotation only: {(fail & (et <= 50)).sum()}, "
+          f"by translation (> 5 cm): {(fail & (et > 50)).sum()}")
     step_t = np.linalg.norm(gt[frames, :3, 3] - gt[frames - 1, :3, 3], axis=1) * 1000
     rel = np.einsum("nji,njk->nik", gt[frames - 1, :3, :3], gt[frames, :3, :3])
     step_r = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))

@@ -1,7 +1,8 @@
 """Calibrate the `lost` threshold: label each frame failed or not by the 5 cm / 5 deg rule and
 report, per threshold, the fraction of failures flagged lost and of good frames wrongly flagged.
 
-Usage: .venv/bin/python scripts/studies/calibrate_confidence.py RESULTS_DIR [RESULTS_DIR ...] [--out docs/confidence.png]
+Usage: .venv/bin/python scripts/studies/calibrate_confidence.py RESULTS_DIR [RESULTS_DIR ...]
+       [--out docs/confidence.png]
 RESULTS_DIR: folders written by `rbot evaluate` (their per_frame.csv). Best read from runs with the
 no-reset protocol (--no-resets), where failures last, or the RBOT protocol, where each failure is
 one frame.
@@ -44,8 +45,9 @@ def main():
         print(f"| {t:.2f} | {100 * flagged_fail[k]:.1f} | {100 * flagged_good[k]:.1f} |")
     from rbot.tracker import TrackerConfig
 
-    t = TrackerConfig().lost_threshold
-    print(f"\nper object at the default lost_threshold {t}:\n| object | failures | flagged lost (%) | good frames "
+    t = TrackerConfig().confidence.lost_threshold
+    print(f"\nper object at the default confidence.lost_threshold {t}:\n"
+          "| object | failures | flagged lost (%) | good frames "
           "flagged (%) |\n|---|---|---|---|")
     for o in np.unique(obj):
         m = obj == o

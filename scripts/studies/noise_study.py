@@ -3,7 +3,8 @@
 Usage: .venv/bin/python scripts/studies/noise_study.py WORKDIR [--frames 300] [--out docs/results/noise]
 Renders (once, resumable) the c_noisy variant of the bundled meshes for every condition into
 WORKDIR/<condition>, runs the RBOT protocol with the plain SRT3D preset and with the `rbot track`
-defaults (and with the previous defaults, prediction + recovery), and writes a table (noise.md) and a plot (noise.png): success
+defaults (and with the previous defaults, prediction + recovery), and writes a table (noise.md) and a plot
+(noise.png): success
 rate, median confidence at correct poses (RBOT success frames) and the share of correct frames
 flagged lost.
 """
@@ -21,7 +22,8 @@ from rbot.config import TRACK_DEFAULTS
 CONDITIONS = [(0.0, "noise_then_blur")] + [(s, o) for s in (10.0, 25.0, 40.0)
                                            for o in ("noise_then_blur", "blur_then_noise")]
 BLUR = 1.0
-CONFIGS = {"plain SRT3D": {}, "prediction + recovery (rbot track before)": dict(motion_prediction=True, recovery=True),
+CONFIGS = {"plain SRT3D": {}, "prediction + recovery (rbot track before)": {"motion.prediction": True,
+                                                                          "recovery.enabled": True},
            "rbot track defaults": dict(TRACK_DEFAULTS)}
 
 
@@ -53,7 +55,8 @@ def main():
             row = dict(sigma=sigma, order=order, config=name, success=100 * np.mean([r.success_5 for r in res]),
                        per_object={r.object: 100 * r.success_5 for r in res},
                        conf_median=float(np.median(conf)), conf_p5=float(np.percentile(conf, 5)),
-                       false_lost=100 * float(np.mean(lost)), ms=float(np.median(np.concatenate([r.per_frame["ms"] for r in res]))))
+                       false_lost=100 * float(np.mean(lost)),
+                       ms=float(np.median(np.concatenate([r.per_frame["ms"] for r in res]))))
             rows.append(row)
             print(row, flush=True)
     objects = sorted(rows[0]["per_object"])
