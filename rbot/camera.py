@@ -22,6 +22,11 @@ def _real(name: str, v) -> float:
     return v
 
 
+#: Largest image width or height (px) an Intrinsics takes.
+MAX_IMAGE_SIDE = 1_000_000
+#: A distortion must map at least this fraction of the undistorted image inside the raw frame.
+MIN_FRACTION_INSIDE = 0.5
+
 #: Names of OpenCV's distortion coefficients, in OpenCV's order (4, 5, 8, 12 or 14 are accepted).
 DISTORTION_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
 
@@ -50,6 +55,8 @@ class Intrinsics:
             v = _real(name, getattr(self, name))
             if int(v) != v or v <= 0:
                 raise InputError(f"Intrinsics.{name} must be a positive integer, got {v}")
+            if v > MAX_IMAGE_SIDE:
+                raise InputError(f"Intrinsics.{name} is {v:g} px; rbot takes images up to {MAX_IMAGE_SIDE} px a side")
             object.__setattr__(self, name, int(v))
         d = self.distortion
         if d is None:
@@ -65,6 +72,27 @@ class Intrinsics:
         if d and not any(d):
             d = ()  # all zeros: a pinhole camera
         object.__setattr__(self, "distortion", d)
+        if d:
+            inside = self._fraction_seen_through_distortion()
+            if inside < MIN_FRACTION_INSIDE:
+                raise InputError(
+                    f"Intrinsics.distortion {list(d)} maps {100 * (1 - inside):.0f} % of the undistorted image "
+                    "outside the raw frame (it would be black): the coefficients are implausible for this camera; "
+                    "check their order (k1 k2 p1 p2 [k3 ...]) and that they were calibrated for this image size")
+
+    def _fraction_seen_through_distortion(self) -> float:
+        """Fraction of a grid over the undistorted image whose raw-frame position (the distortion model
+        applied, as the undistortion maps do) lies inside the raw frame."""
+        import cv2
+
+        u, v = np.meshgrid(np.linspace(0, self.width - 1, 17), np.linspace(0, self.height - 1, 17))
+        rays = np.stack([(u.ravel() - self.cx) / self.fx, (v.ravel() - self.cy) / self.fy, np.ones(u.size)], axis=1)
+        with np.errstate(all="ignore"):
+            uv, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), self.K, np.asarray(self.distortion, np.float64))
+        uv = uv.reshape(-1, 2)
+        ok = (np.isfinite(uv).all(axis=1) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= self.width - 0.5)
+              & (uv[:, 1] >= -0.5) & (uv[:, 1] <= self.height - 0.5))
+        return float(ok.mean())
 
     @property
     def has_distortion(self) -> bool:
@@ -103,7 +131,13 @@ class Intrinsics:
 
     def scaled(self, factor: float) -> "Intrinsics":
         """Intrinsics of the image resized by `factor` (pixel-centre convention kept)."""
+        ok = not isinstance(factor, (bool, np.bool_)) and isinstance(factor, (int, float, np.integer, np.floating))
+        if not ok or not np.isfinite(factor) or factor <= 0:
+            raise InputError(f"Intrinsics.scaled: factor must be a positive finite number, got {factor!r}")
         w, h = round(self.width * factor), round(self.height * factor)
+        if min(w, h) < 1:
+            raise InputError(f"Intrinsics.scaled: factor {factor:g} leaves {w} x {h} px of a {self.width} x "
+                             f"{self.height} image; use a factor of at least {1 / min(self.width, self.height):.3g}")
         sx, sy = w / self.width, h / self.height
         return Intrinsics(self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5,
                           (self.cy + 0.5) * sy - 0.5, w, h, self.distortion)
