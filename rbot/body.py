@@ -28,7 +28,13 @@ def parse_unit(unit) -> float:
         except ValueError:
             raise MeshError(f"unknown unit {unit!r}: use one of {sorted(_UNITS)} or metres per mesh unit "
                             "(e.g. 0.001 for millimetres)") from None
-    unit = float(unit)
+    if isinstance(unit, (bool, np.bool_)) or not isinstance(unit, (int, float, np.integer, np.floating)):
+        raise MeshError(f"unit_in_metres must be one of {sorted(_UNITS)} or a positive number of metres per mesh "
+                        f"unit (e.g. 0.001 for millimetres), got {unit!r} ({type(unit).__name__})")
+    try:
+        unit = float(unit)
+    except OverflowError:  # an int beyond float range
+        unit = float("inf")
     if not np.isfinite(unit) or unit <= 0:
         raise MeshError(f"unit_in_metres must be a positive number, got {unit}")
     return unit
@@ -78,6 +84,9 @@ class Body:
             loaded = _load_mesh_file(path)
         except MeshError:
             raise
+        except ImportError:  # trimesh guessing an encoding of garbage (charset_normalizer), a missing plugin, ...
+            raise MeshError(f"cannot read mesh {path}: it is not a readable {path.suffix[1:].upper() or 'mesh'} "
+                            "file (damaged, or another format under this suffix)") from None
         except Exception as exc:  # trimesh raises many types for bad files
             raise MeshError(f"cannot read mesh {path}: {type(exc).__name__}: {exc}") from exc
         if isinstance(loaded, trimesh.Scene):  # empty scene when the file holds no geometry
@@ -105,7 +114,9 @@ class Body:
         vb = np.asarray(m.vertices, dtype=np.float64)
         diameter = 2.0 * float(np.sqrt((vb * vb).sum(axis=1).max()))
         extent = float(np.linalg.norm(vb.max(axis=0) - vb.min(axis=0)))
-        if diameter > MAX_DIAMETER_M and MIN_DIAMETER_M <= extent <= MAX_DIAMETER_M:
+        far = diameter > MAX_DIAMETER_M or (diameter > 3.0 * extent and extent >= MIN_DIAMETER_M)
+        if far and MIN_DIAMETER_M <= extent <= MAX_DIAMETER_M:
+            # a plausible size, but the origin (the centre of the view sphere and of every rotation) lies far off
             centre = 0.5 * (vb.max(axis=0) + vb.min(axis=0))
             raise MeshError(
                 f"mesh {where} is {extent:.4g} m across (a plausible size, so the unit is right) but its origin is "
