@@ -27,8 +27,9 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def _check_parent(path: Path, what: str) -> None:
-    parent = path.parent
+def _check_parent(path: Path, what: str, include_self: bool = False) -> None:
+    """Refuse a path whose nearest existing ancestor (or itself, with include_self) is a file or unwritable."""
+    parent = path if include_self else path.parent
     while not parent.exists():
         if parent == parent.parent:
             break
@@ -61,7 +62,7 @@ def check_output_dir(path, inputs=(), what: str = "output folder") -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise InputError(f"{what} {path} is an existing file, not a folder; give a folder name")
-    _check_parent(path / "x", what)
+    _check_parent(path, what, include_self=True)
     for inp in inputs:
         if inp is not None and path.exists() and _same_file(path, Path(inp)):
             raise InputError(f"{what} {path} is also an input ({inp}): choose another folder")
@@ -88,13 +89,23 @@ def replace_into(tmp, path) -> None:
 
 
 @contextmanager
-def atomic_path(path, suffix: str | None = None):
+def atomic_path(path, suffix: str | None = None, what: str = "output file"):
     """Yields a temporary path beside `path`; on success it is renamed onto `path`, on any error it
-    is removed and `path` is left as it was."""
-    tmp = temp_beside(path, suffix)
+    is removed and `path` is left as it was. An OS error on the temporary file or on `path` (a
+    folder in the way, no such folder, no permission, disk full) is an InputError naming `path`."""
+    path = Path(path)
+    try:
+        tmp = temp_beside(path, suffix)
+    except OSError as exc:
+        raise InputError(f"{what} {path} cannot be written: {exc.strerror or exc}") from None
     try:
         yield tmp
         replace_into(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.filename is not None and str(exc.filename) in (str(tmp), str(path)):
+            raise InputError(f"{what} {path} cannot be written: {exc.strerror or exc}") from None
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

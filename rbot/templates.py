@@ -27,6 +27,8 @@ FORMAT_VERSION = 1
 #: Bumped whenever the generation algorithm changes its output for the same config and mesh, so
 #: that caches made by an older rbot are regenerated (load_or_generate) rather than silently reused.
 GENERATOR_REVISION = 3
+#: Largest integer a TemplateConfig field takes (int64, as the file header and numpy hold it).
+MAX_INT = 2**63 - 1
 
 @dataclass(frozen=True)
 class TemplateConfig:
@@ -50,7 +52,10 @@ class TemplateConfig:
             v = getattr(self, f.name)
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
                 raise InputError(f"TemplateConfig.{f.name} must be a number, got {v!r} ({type(v).__name__})")
-            if not np.isfinite(v):
+            if isinstance(v, (int, np.integer)):
+                if not -MAX_INT <= v <= MAX_INT:
+                    raise InputError(f"TemplateConfig.{f.name} must be an integer of at most 2**63-1, got {v}")
+            elif not np.isfinite(v):
                 raise InputError(f"TemplateConfig.{f.name} must be finite, got {v!r}")
         if int(self.n_divides) != self.n_divides or not 0 <= self.n_divides <= 6:
             raise InputError(f"n_divides must be an integer in 0..6, got {self.n_divides}")
@@ -60,8 +65,8 @@ class TemplateConfig:
             raise InputError(f"sphere_radius must be a positive number of metres, got {self.sphere_radius}")
         if int(self.image_size) != self.image_size or not 100 <= self.image_size <= 20000:
             raise InputError(f"image_size must be an integer in 100..20000 px, got {self.image_size}")
-        if int(self.seed) != self.seed or self.seed < 0:
-            raise InputError(f"seed must be a non-negative integer, got {self.seed}")
+        if int(self.seed) != self.seed or not 0 <= self.seed <= MAX_INT:
+            raise InputError(f"seed must be an integer in 0..2**63-1, got {self.seed}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -148,13 +153,13 @@ class Templates:
     def save(self, path) -> Path:
         """Write one .npz file: the arrays plus a JSON header with format version, every
         generation parameter, the mesh hash and unit, and a checksum of the arrays."""
-        path = Path(path)
+        from .safefile import atomic_path, check_output_file
+
+        path = check_output_file(path, what="template file")
         arrays = self._arrays()
         header = self.header()
         header["arrays_sha256"] = _checksum(arrays)
-        from .safefile import atomic_path
-
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        with atomic_path(path, what="template file") as tmp, open(tmp, "wb") as fh:
             np.savez_compressed(fh, header=np.array(json.dumps(header)), **arrays)
         return path
 
@@ -256,26 +261,39 @@ def load_or_generate(body, config: TemplateConfig = TemplateConfig(), path=None,
     regenerated and replaced in all those cases.
     """
     if path is not None:
+        from .safefile import check_output_file
+
         path = Path(path)
-        if path.exists():
-            if path.is_dir():
-                raise TemplateFileError(f"{path} is a folder, not a template file")
-            try:
-                t = Templates.load(path, body=body, config=config)
-                if t.generator_revision != GENERATOR_REVISION:
-                    raise TemplateFileError(
-                        f"{path} was made by an older template generator (revision {t.generator_revision}, this "
-                        f"rbot writes {GENERATOR_REVISION}); regenerate it with `rbot precompute`")
-                return t
-            except TemplateFileError:
-                if not replace_stale:
-                    raise
+        t = _load_current(path, body, config, replace_stale)
+        if t is not None:
+            return t
+        check_output_file(path, what="template file")  # before the minutes of generation, not after
     from .template_generation import generate_templates
 
     t = generate_templates(body, config, progress=progress)
     if path is not None:
         t.save(path)
     return t
+
+
+def _load_current(path: Path, body, config, replace_stale: bool):
+    """The templates of the file `path` if it exists and is current for body and config; None if it
+    does not exist, or (replace_stale) is damaged or stale; else TemplateFileError."""
+    if not path.exists():
+        return None
+    if path.is_dir():
+        raise TemplateFileError(f"{path} is a folder, not a template file")
+    try:
+        t = Templates.load(path, body=body, config=config)
+        if t.generator_revision != GENERATOR_REVISION:
+            raise TemplateFileError(
+                f"{path} was made by an older template generator (revision {t.generator_revision}, this "
+                f"rbot writes {GENERATOR_REVISION}); regenerate it with `rbot precompute`")
+        return t
+    except TemplateFileError:
+        if not replace_stale:
+            raise
+    return None
 
 
 def cached_templates(body, config: TemplateConfig = TemplateConfig(), progress: bool = False) -> Templates:
@@ -299,14 +317,20 @@ def cached_templates(body, config: TemplateConfig = TemplateConfig(), progress: 
         print(f"rbot: warning: cannot write the template cache {path.parent}; templates are generated but not "
               "kept (set RBOT_CACHE to a writable folder)", file=sys.stderr)
         return load_or_generate(body, config, None, progress=progress)
+    t = _load_current(path, body, config, replace_stale=True)
+    if t is not None:
+        return t
+    from .template_generation import generate_templates
+
+    t = generate_templates(body, config, progress=progress)
     try:
-        return load_or_generate(body, config, path, progress=progress, replace_stale=True)
-    except OSError as exc:
+        t.save(path)
+    except InputError as exc:  # safefile's: the cache file cannot be written (a folder in the way, disk full, ...)
         import sys
 
-        print(f"rbot: warning: cannot write the template cache {path} ({exc}); set RBOT_CACHE to a writable "
-              "folder", file=sys.stderr)
-        return load_or_generate(body, config, None, progress=progress)
+        print(f"rbot: warning: {exc}; the templates are not kept (set RBOT_CACHE to a writable folder)",
+              file=sys.stderr)
+    return t
 
 
 def default_cache_path(body, config: TemplateConfig) -> Path:
