@@ -82,10 +82,13 @@ class BcotDataset(Dataset):
         key = (obj, scene)
         if key not in self._frames:
             files = {}
-            for f in self._folder(obj, scene).iterdir():
+            for f in sorted(self._folder(obj, scene).iterdir()):
                 m = _FRAME.match(f.name)
                 if m:
-                    files[int(m.group(1))] = f
+                    i = int(m.group(1))
+                    if i in files:
+                        raise DatasetError(f"{files[i]} and {f.name} are both frame {i}: remove one of them")
+                    files[i] = f
             self._frames[key] = files
         return self._frames[key]
 
@@ -111,6 +114,10 @@ class BcotDataset(Dataset):
         if key not in self._poses:
             path = self._folder(obj, scene) / "pose.txt"
             rows, linenos = read_pose_rows(path)
+            n_frames = len(self._frame_files(obj, scene))
+            if n_frames and len(rows) != n_frames:
+                raise DatasetError(f"{path} has {len(rows)} rows but {path.parent} holds {n_frames} frames: "
+                                   "pose.txt needs one row per frame")
             self._poses[key] = poses_from_rows(path, rows, linenos)
         return self._poses[key]
 

@@ -28,6 +28,10 @@ def _load_json(path: Path):
         return json.loads(_text(path, "BOP"))
     except json.JSONDecodeError as exc:
         raise DatasetError(f"{path}: invalid JSON ({exc})") from None
+    except RecursionError:
+        raise DatasetError(f"{path}: JSON nested too deeply") from None
+    except ValueError as exc:  # an integer of more than sys.get_int_max_str_digits() digits
+        raise DatasetError(f"{path}: a number has too many digits ({str(exc).split(';')[0]})") from None
 
 
 def _numbers(path, key, v, n):
@@ -38,6 +42,20 @@ def _numbers(path, key, v, n):
     if a.size != n or not np.all(np.isfinite(a)):
         raise DatasetError(f"{path}: {key} must hold {n} finite numbers, got {a.size}")
     return a
+
+
+def _by_image_id(path, d: dict) -> dict:
+    """{int image id: value} of a scene_gt.json / scene_camera.json object, whose keys are image ids
+    as strings ("1" or zero-padded "000001"); two keys for one id are refused."""
+    out, key_of = {}, {}
+    for k, v in d.items():
+        if not (k.isascii() and k.isdigit() and len(k) <= 18):
+            raise DatasetError(f"{path}: image ids must be non-negative integers written as strings, got {k[:30]!r}")
+        i = int(k)
+        if i in out:
+            raise DatasetError(f"{path}: the keys {key_of[i]!r} and {k!r} are both image {i}; keep one")
+        out[i], key_of[i] = v, k
+    return out
 
 
 class BopDataset(Dataset):
@@ -59,19 +77,26 @@ class BopDataset(Dataset):
         self._cams, self._poses = {}, {}
         for name, folder in self._scenes.items():
             self._index_scene(name, folder)
+        why = "; ".join(f"{o} in {s}: {r}" for o, s, r in self.skipped[:5])
+        why += f"; and {len(self.skipped) - 5} more" if len(self.skipped) > 5 else ""
+        if not self._seq:
+            raise DatasetError(f"{self.root}: no sequence to evaluate: every object was skipped ({why or 'no objects'})"
+                               "; a sequence is one object seen exactly once in every image of a scene")
+        if self.skipped:
+            import sys
+
+            print(f"rbot: warning: {self.root}: skipped {len(self.skipped)} BOP sequences ({why})", file=sys.stderr)
 
     def _index_scene(self, name, folder):
         path = folder / "scene_gt.json"
         gt = _load_json(path)
         if not isinstance(gt, dict) or not gt:
             raise DatasetError(f"{path}: expected an object of image id -> list of annotations")
-        try:
-            ids = sorted(int(k) for k in gt)
-        except ValueError:
-            raise DatasetError(f"{path}: image ids must be integers written as strings, got {list(gt)[:3]}") from None
+        by_id = _by_image_id(path, gt)
+        ids = sorted(by_id)
         per_obj = {}
         for i in ids:
-            anns = gt[str(i)] if str(i) in gt else gt[next(k for k in gt if int(k) == i)]
+            anns = by_id[i]
             if not isinstance(anns, list):
                 raise DatasetError(f"{path}: image {i}: expected a list of annotations")
             for a in anns:
@@ -79,7 +104,11 @@ class BopDataset(Dataset):
                     raise DatasetError(f"{path}: image {i}: an annotation needs obj_id, cam_R_m2c, cam_t_m2c")
                 row = np.concatenate([_numbers(path, "cam_R_m2c", a["cam_R_m2c"], 9),
                                       _numbers(path, "cam_t_m2c", a["cam_t_m2c"], 3)])
-                per_obj.setdefault(int(a["obj_id"]), {}).setdefault(i, []).append(row)
+                oid = a["obj_id"]
+                if isinstance(oid, bool) or not isinstance(oid, int) or oid < 0:
+                    raise DatasetError(f"{path}: image {i}: obj_id must be a non-negative integer (BOP's object "
+                                       f"number), got {json.dumps(oid)[:40]}")
+                per_obj.setdefault(oid, {}).setdefault(i, []).append(row)
         for oid, by_img in sorted(per_obj.items()):
             obj = f"obj_{oid:06d}"
             if len(by_img) != len(ids):
@@ -109,10 +138,11 @@ class BopDataset(Dataset):
             cams = _load_json(path)
             if not isinstance(cams, dict):
                 raise DatasetError(f"{path}: expected an object of image id -> camera")
+            cams = _by_image_id(path, cams)
             ids, _ = self._get(obj, scene)
             Ks = []
             for i in ids:
-                c = cams.get(str(i))
+                c = cams.get(i)
                 if not isinstance(c, dict) or "cam_K" not in c:
                     raise DatasetError(f"{path}: no cam_K for image {i}")
                 Ks.append(_numbers(path, f"cam_K of image {i}", c["cam_K"], 9))

@@ -119,7 +119,7 @@ def read_camera(path, image_size: tuple[int, int] | None = None) -> Intrinsics:
     height, with that header) are read too."""
     path = Path(path)
     header, row, lineno = [], None, 0
-    for lineno, line in enumerate(_text(path, "camera").splitlines(), 1):
+    for lineno, line in enumerate(_text(path, "camera").splitlines(), 1):  # noqa: B007 (lineno: the row's, below)
         line = line.split("#", 1)[0]
         if not line.strip():
             continue
@@ -187,6 +187,16 @@ def write_frame(path, rgb: np.ndarray) -> None:
             raise DatasetError(f"cannot write {path}")
 
 
+def check_root(root) -> Path:
+    """root as a Path; DatasetError if it is missing or a file."""
+    root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise DatasetError(f"dataset root {root} is a file, not a folder; give the folder that holds the dataset")
+    if not root.is_dir():
+        raise DatasetError(f"dataset root not found: {root}")
+    return root
+
+
 class Dataset:
     """What the evaluation sees of every dataset layout: objects, variants_of(obj), camera_of(obj,
     variant), poses_of(obj, variant) ((N, 4, 4) metres), n_frames_of, frame(obj, variant, i) and
@@ -198,9 +208,7 @@ class Dataset:
     poses_second = None
 
     def __init__(self, root):
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise DatasetError(f"dataset root not found: {self.root}")
+        self.root = check_root(root)
 
     def n_frames_of(self, obj: str, variant: str) -> int:
         return len(self.poses_of(obj, variant))
@@ -254,7 +262,10 @@ class RbotDataset(Dataset):
         return sorted(p.name for p in self.root.iterdir() if (p / f"{p.name}.obj").is_file())
 
     def variants_of(self, obj: str) -> list[str]:
-        return list(VARIANTS)
+        """The variants whose first frame is on disk (a download of the RBOT dataset may hold only some);
+        all of them when the object has no frames at all (check_frames then names the missing frame)."""
+        have = [v for v in VARIANTS if self.frame_path(obj, v, 0).is_file()]
+        return have or list(VARIANTS)
 
     def camera_of(self, obj: str, variant: str) -> Intrinsics:
         return self.camera
@@ -288,9 +299,7 @@ FORMATS = ("rbot", "bcot", "bop")
 
 def detect_format(root) -> str:
     """'rbot', 'bcot' or 'bop' from the files in a dataset root."""
-    root = Path(root)
-    if not root.is_dir():
-        raise DatasetError(f"dataset root not found: {root}")
+    root = check_root(root)
     if (root / "poses_first.txt").is_file():
         return "rbot"
     subdirs = [d for d in root.iterdir() if d.is_dir()]

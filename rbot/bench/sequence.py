@@ -104,7 +104,8 @@ def occluder_trajectory(target: np.ndarray, seed: int = 1, distance: float = OCC
     return poses
 
 
-def motion_statistics(poses: np.ndarray, diameter: float | None = None, intrinsics: Intrinsics = RBOT_INTRINSICS) -> dict:
+def motion_statistics(poses: np.ndarray, diameter: float | None = None,
+                      intrinsics: Intrinsics = RBOT_INTRINSICS) -> dict:
     """Mean / median / p95 / max translation (mm) and rotation (deg) between frames, depth range,
     and (with the diameter) the fraction of frames whose bounding sphere crosses the border."""
     dt = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1) * 1000
@@ -307,6 +308,11 @@ def render_body(task: _BodyRender, on_frame=None) -> int:
     noise_rng_seed = [spec.seed, 99]
     d = root / name / "frames"
     d.mkdir(parents=True, exist_ok=True)
+    for v in spec.variants:  # frames of an earlier, longer rendering: not of these poses any more
+        for f in d.glob(f"{v}*.png"):
+            tail = f.name[len(v):-len(".png")]
+            if tail.isascii() and tail.isdigit() and int(tail) >= len(traj):
+                f.unlink()
     body.mesh.copy().apply_scale(1000.0).export(root / name / f"{name}.obj")
     bg = MovingBackground(cam, len(traj), seed=spec.seed, photo=spec.photo_background)
     r1 = Renderer(cam, [body])
