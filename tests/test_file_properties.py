@@ -16,7 +16,8 @@ from rbot.bench.dataset import read_camera, read_poses
 from rbot.geometry import check_pose, exp_so3
 from rbot.io import read_camera_file, read_pose_file
 
-SETTINGS = dict(derandomize=True, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+SETTINGS = dict(derandomize=True, deadline=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6),
                     st.sampled_from([0.0, 1.0, -1.0, 0.5, 600.0]))
