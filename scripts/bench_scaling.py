@@ -1,7 +1,7 @@
 """Scaling of rbot's tracking time with image size, number of bodies and points per view, and of
 template precomputation with mesh size; writes docs/scaling.png and a markdown table.
 
-Usage: .venv/bin/python scripts/bench_scaling.py [--frames 60] [--out docs/bench_scaling.md]
+Usage: .venv/bin/python scripts/bench_scaling.py [--frames 60] [--out table.md]
 Frames are rendered here (pyrender/OSMesa); tracking starts from the ground truth and follows an
 RBOT-style trajectory; times are per frame of the tracking cycle, median after 10 warm-up frames.
 """
