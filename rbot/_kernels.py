@@ -213,10 +213,8 @@ def _apply_update(T, theta):
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, fx, fy, cx, cy,
-                   n_update, n_global, learning_rate, lam_r, lam_t, min_valid,
-                   T_prior=np.eye(4), prior_r=0.0, prior_t=0.0):
-    """The Newton steps of one correspondence iteration; returns (T, steps taken). prior_r /
-    prior_t (per rad^2 / m^2, 0: none): a quadratic pull towards the pose T_prior."""
+                   n_update, n_global, learning_rate, lam_r, lam_t, min_valid):
+    """The Newton steps of one correspondence iteration; returns (T, steps taken)."""
     D = prob.shape[1]
     steps = 0
     J = np.empty(6)
@@ -270,27 +268,8 @@ def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, 
             for s in range(r):
                 A[r, s] = A[s, r]
         for r in range(3):
-            A[r, r] += lam_r + prior_r
-            A[r + 3, r + 3] += lam_t + prior_t
-        if prior_r > 0 or prior_t > 0:
-            # e: T against T_prior in the update's coordinates (first order): rotation R_p^T R,
-            # translation R^T (t - t_p); the prior adds -lambda e to the ascent direction
-            M = np.empty((3, 3))  # R_p^T R
-            for a in range(3):
-                for b in range(3):
-                    M[a, b] = T_prior[0, a] * R[0, b] + T_prior[1, a] * R[1, b] + T_prior[2, a] * R[2, b]
-            e0 = 0.5 * (M[2, 1] - M[1, 2])
-            e1 = 0.5 * (M[0, 2] - M[2, 0])
-            e2 = 0.5 * (M[1, 0] - M[0, 1])
-            dt0 = T[0, 3] - T_prior[0, 3]
-            dt1 = T[1, 3] - T_prior[1, 3]
-            dt2 = T[2, 3] - T_prior[2, 3]
-            g[0] -= prior_r * e0
-            g[1] -= prior_r * e1
-            g[2] -= prior_r * e2
-            g[3] -= prior_t * (R[0, 0] * dt0 + R[1, 0] * dt1 + R[2, 0] * dt2)
-            g[4] -= prior_t * (R[0, 1] * dt0 + R[1, 1] * dt1 + R[2, 1] * dt2)
-            g[5] -= prior_t * (R[0, 2] * dt0 + R[1, 2] * dt1 + R[2, 2] * dt2)
+            A[r, r] += lam_r
+            A[r + 3, r + 3] += lam_t
         theta, ok = _solve6(A, g)
         if not ok:
             continue
@@ -562,13 +541,10 @@ def rasterise_depth(vertices, faces, R, t, fx, fy, cx, cy, step, out, front_only
 def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
                      fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
                      sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first=0,
-                     occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0, prior_r=0.0, prior_t=0.0, average=0, global_from=1 << 30):
+                     occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0):
     """Correspondence iterations first..n_corr-1 of one frame for one body: closest view, lines and
-    distributions (build_lines), Newton steps (newton_updates; from iteration global_from on only the
-    n_global ones). With a depth image of the other bodies (occ_depth, rbot.occlusion), lines they
-    cover are dropped in every iteration.
-    Returns (T, steps, T_last); with average > 1, T is the element-wise mean of the poses after the
-    last `average` iterations (not a rotation yet: the caller projects it back), T_last the last pose."""
+    distributions (build_lines), Newton steps (newton_updates). With a depth image of the other bodies
+    (occ_depth, rbot.occlusion), lines they cover are dropped in every iteration. Returns (T, steps)."""
     keep = np.ones(n_lines, dtype=np.bool_)
     occluded = occ_depth.shape[0] > 0
     out_idx = np.empty(n_lines, np.int64)
@@ -581,12 +557,8 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
     out_prob = np.empty((n_lines, D))
     out_segf = np.empty((0, n_seg))
     weight = np.empty(n_lines)
-    T_prior = T.copy()  # the frame's start (the prediction): the pose prior_r / prior_t pull towards
     steps = 0
-    total = np.zeros((4, 4))
     for i in range(first, n_corr):
-        if i > first and i - 1 >= n_corr - average:
-            total += T  # the pose after iteration i - 1
         scale = scales[i] if i < scales.shape[0] else scales[scales.shape[0] - 1]
         R = T[:3, :3].copy()
         t = T[:3, 3].copy()
@@ -609,10 +581,7 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
             for q in range(count):
                 weight[q] = 1.0
         T, n = newton_updates(T, centers[v, :n_lines], out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var,
-                              out_prob, count, weight, fx, fy, cx, cy, n_global if i >= global_from else n_update,
-                              n_global, learning_rate, lam_r, lam_t, min_valid, T_prior, prior_r, prior_t)
+                              out_prob, count, weight, fx, fy, cx, cy, n_update, n_global, learning_rate,
+                              lam_r, lam_t, min_valid)
         steps += n
-    if average > 1 and n_corr > first:
-        total += T
-        return total / min(average, n_corr - first), steps, T
-    return T, steps, T
+    return T, steps

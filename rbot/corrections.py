@@ -34,13 +34,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .averaging import iterate_and_evaluate
 from .errors import InputError
 from .geometry import check_pose, invert, polar_step, rotation_angle
 
 HISTORY = 300
 CONFIDENT = 0.8
-JUMP_FRAMES = 10  # a track that a search moved (recovered) this many frames before k, or at k, is not taken as confident
+JUMP_FRAMES = 10  # a track a search moved (recovered) this many frames before k, or at k, is not taken as confident
 MAX_DISAGREEMENT_M = 0.03
 MAX_DISAGREEMENT_DEG = 10.0
 TRUSTED_M, TRUSTED_DEG = 0.01, 5.0  # a confident track this close to a correction keeps its own motion
@@ -49,6 +48,24 @@ CATCH_UP_LINES = 32  # lines and iterations per frame when re-tracking kept fram
 CATCH_UP_ITERATIONS = 3
 CATCH_UP_STEP = 3  # re-track every third kept frame, counted back from the current one (1: every one)
 CATCH_UP_FINAL_LINES = 100  # the current frame: all iterations with these lines (the next track() refines)
+
+
+#: A body farther than this (metres) is taken for a translation in millimetres (as rbot.io.read_pose_file).
+MAX_DISTANCE_M = 50.0
+
+
+def check_entering_pose(T, name: str = "T_camera_body",
+                        fix: str = "give the translation in metres (divide millimetres by 1000)") -> np.ndarray:
+    """The one check of a pose that starts or moves a track (Tracker.reset, Tracker.correct, rbot
+    track's --detections; --init-pose's reader says the same): check_pose, then the body in front of
+    the camera and nearer than MAX_DISTANCE_M (a farther one is a translation in millimetres)."""
+    T = check_pose(T, name)
+    if not T[2, 3] > 0:
+        raise InputError(f"{name}: the body is behind the camera (z = {T[2, 3]:.3f} m); T_camera_body maps body "
+                         "points into the camera frame (OpenCV axes, z forward): is it T_body_camera (invert it)?")
+    if T[2, 3] > MAX_DISTANCE_M:
+        raise InputError(f"{name}: the body is {T[2, 3]:.0f} m away; is the translation in millimetres? {fix}")
+    return T
 
 
 class PoseHistory:
@@ -136,9 +153,9 @@ class PoseHistory:
 
 
 def history_for(method) -> PoseHistory:
-    """The PoseHistory of a tracker with this Method: its config.correction_frames frames kept, and
+    """The PoseHistory of a tracker with this Method: its config.corrections.kept_frames frames kept, and
     the catch-up methods made now, not in the first correction (0.2-0.6 ms there)."""
-    history = PoseHistory(frames_kept=method.config.correction_frames)
+    history = PoseHistory(frames_kept=method.config.corrections.kept_frames)
     if history.images is not None:
         for n in (CATCH_UP_LINES, CATCH_UP_FINAL_LINES):
             method.with_lines(n)
@@ -166,10 +183,16 @@ class CorrectionResult:
 def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> CorrectionResult:
     """Apply a late correction to `tracker` (see the module docstring). force=True applies it even
     when it disagrees with a confident track."""
-    T_c = check_pose(T_camera_body, "correction T_camera_body")
+    T_c = check_entering_pose(T_camera_body, "correction T_camera_body")
     if isinstance(frame_index, bool) or not isinstance(frame_index, (int, np.integer)):
         raise InputError(f"frame_index must be an integer frame number (0 = the frame of the last reset), "
                          f"got {frame_index!r}")
+    if frame_index < 0:
+        raise InputError(f"frame_index {frame_index} is negative: frames are counted from 0, the frame of the last "
+                         "reset (tracker.frame_index is the current one)")
+    if not isinstance(force, (bool, np.bool_)):
+        raise InputError(f"force must be True or False, got {force!r}")
+    force = bool(force)
     h = tracker.history
     current = h.at(h.index)
     T_now = None if current is None else current[0]
@@ -192,14 +215,14 @@ def correct(tracker, T_camera_body, frame_index: int, force: bool = False) -> Co
     # a track that agreed with the correction at k and was not lost since moved as the body did:
     # its motion is kept as it is; any other is re-tracked from the correction when the frames are kept
     since = h.confidences_since(int(frame_index))
-    trusted = (min(since, default=1.0) >= tracker.config.lost_threshold
+    trusted = (min(since, default=1.0) >= tracker.config.confidence.lost_threshold
                and d_m <= TRUSTED_M and d_deg <= TRUSTED_DEG)
     rt = None if trusted else _retrack(tracker, T_c, int(frame_index), T_now, D @ T_now, with_live=disagrees)
     if disagrees:
         # not applied blindly: only when the current frame scores the track re-made from it about as
         # high as the tracker's own (a pose the image cannot tell apart, e.g. a flip of a flat body)
         # (or one the track holds confidently wrong: the frame then scores the truth lower, but not lost)
-        need = None if rt is None else min(rt.live_confidence - VERIFY_MARGIN, tracker.config.lost_threshold)
+        need = None if rt is None else min(rt.live_confidence - VERIFY_MARGIN, tracker.config.confidence.lost_threshold)
         if rt is None or rt.confidence < need:
             scores = "" if rt is None else (f"; re-tracked from it the current frame scores {rt.confidence:.2f} "
                                             f"against {rt.live_confidence:.2f}")
@@ -240,7 +263,7 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
     cfg = tracker.config
     light, final_method = (tracker.method.with_lines(n) for n in (CATCH_UP_LINES, CATCH_UP_FINAL_LINES))
     follow = (not any(i >= k for i in h.jumps)
-              and min(h.confidences_since(k), default=1.0) >= cfg.lost_threshold)
+              and min(h.confidences_since(k), default=1.0) >= cfg.confidence.lost_threshold)
     poses = {k: T_c}
     T_prev, T, i, scored = None, T_c, k, None
     for j, frame in enumerate(frames, k + 1):
@@ -249,12 +272,12 @@ def _retrack(tracker, T_c, k: int, T_now, reapplied, with_live: bool):
             continue  # a followed track: the current frame only; else every CATCH_UP_STEP-th, counted back
         start = _predict(h, j, i, T, T_prev, follow)
         if last:  # the current frame as track() ends it (rbot.averaging), scored there
-            scored = iterate_and_evaluate(tracker, frame, start, start, final_method)
+            scored = tracker.iterate_and_evaluate(frame, start, start, final_method)
             T_new = scored[1]
             if T_new is None:
                 return None
         else:
-            T_new = tracker.iterate(frame, start, range(min(CATCH_UP_ITERATIONS, cfg.n_corr_iterations)),
+            T_new = tracker.iterate(frame, start, range(min(CATCH_UP_ITERATIONS, cfg.optimizer.n_corr_iterations)),
                                     method=light)[0]
         T_prev, T, i = T, T_new, j
         poses[j] = T

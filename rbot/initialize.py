@@ -107,23 +107,31 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
     MIN_BOX_CONTRAST; lower it for bodies that fill little of their box or compressed video, at
     the risk of taking an empty box for the body)."""
     frame = tracker.prepare_frame(frame)
+    if isinstance(box, (str, bytes)):
+        raise InputError(f"box must be (x, y, w, h) in pixels, four numbers, not the string {box!r}")
     box = check_box(box, tracker.intrinsics)
-    if distance is not None and (isinstance(distance, bool) or not isinstance(distance, (int, float))
-                                 or not np.isfinite(distance) or distance <= 0):
+    if distance is not None and (isinstance(distance, (bool, np.bool_)) or not isinstance(distance, (int, float,
+                                 np.integer, np.floating)) or not np.isfinite(distance) or distance <= 0):
         raise InputError(f"distance must be a positive number of metres, got {distance!r}")
-    model = box_colour_model(frame, box, tracker.config.n_bins)
+    distance = None if distance is None else float(distance)
+    n_candidates = _count(n_candidates)
+    if min_contrast is not None and (isinstance(min_contrast, (bool, np.bool_)) or not isinstance(
+            min_contrast, (int, float, np.integer, np.floating)) or not 0 <= min_contrast <= 1):
+        raise InputError(f"min_contrast must be a number in 0..1 (the contour contrast a found body reaches under "
+                         f"the box's colours; default {MIN_BOX_CONTRAST}), got {min_contrast!r}")
+    first = None if rotation is None else _rotation(rotation)[None]
+    _check_depth_known(box, tracker.intrinsics, distance)
+    model = box_colour_model(frame, box, tracker.config.histograms.n_bins)
     if model is None:
         raise InputError(f"box {box} leaves no pixel inside or around it in the image")
     search = search or PoseSearch(tracker, **INIT_SEARCH)
-    n_candidates = N_CANDIDATES if n_candidates is None else int(n_candidates)
-    first = None if rotation is None else check_rotation(rotation, "rotation")[None]
     Ts = search.hypotheses(box, depth=distance, first=first)
     with _colour_model(tracker, model):
         found = search.search(frame, box, Ts, n_candidates=n_candidates, n_first=0 if first is None else 1)
     judged, box_sep = [], model.separability()
     for c in found:  # as it would track: a colour model learnt at the candidate
         tracker.reset(frame, c.T_camera_body, _prepared=True)
-        T, n = tracker.iterate(frame, c.T_camera_body, range(tracker.config.n_corr_iterations))
+        T, n = tracker.iterate(frame, c.T_camera_body, range(tracker.config.optimizer.n_corr_iterations))
         r, p = tracker.evaluate(frame, T, T, n)
         if p is not None:
             with _colour_model(tracker, model):
@@ -140,11 +148,48 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
     alternatives = [j[0] for j in judged[1:] if _score(judged[0]) - _score(j) <= AMBIGUOUS_CONFIDENCE and np.degrees(
         rotation_angle(best.T_camera_body[:3, :3].T @ j[0].T_camera_body[:3, :3])) > AMBIGUOUS_DEG]
     threshold = MIN_BOX_CONTRAST if min_contrast is None else float(min_contrast)
-    ok = best.confidence >= tracker.config.lost_threshold and best_box * box_sep >= threshold
+    ok = best.confidence >= tracker.config.confidence.lost_threshold and best_box * box_sep >= threshold
     if not ok:
         tracker.reset()
     return InitResult(ok, best.T_camera_body if ok else None, best.confidence, [j[0] for j in judged],
                       bool(alternatives), alternatives, box_sep, best_box)
+
+
+def _count(n_candidates) -> int:
+    """n_candidates checked: None (N_CANDIDATES) or an integer in 1..INIT_SEARCH['refine']."""
+    if n_candidates is None:
+        return N_CANDIDATES
+    top = INIT_SEARCH["refine"]
+    if (isinstance(n_candidates, (bool, np.bool_)) or not isinstance(n_candidates, (int, np.integer))
+            or not 1 <= n_candidates <= top):
+        raise InputError(f"n_candidates must be an integer in 1..{top} (the candidates finished and judged; default "
+                         f"{N_CANDIDATES}), got {n_candidates!r}")
+    return int(n_candidates)
+
+
+def _rotation(rotation) -> np.ndarray:
+    """A rough 3x3 R_camera_body checked (geometry.check_rotation once it is 3x3 finite numbers)."""
+    try:
+        R = np.asarray(rotation, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"rotation must be a 3x3 rotation matrix R_camera_body, got {rotation!r}") from None
+    if R.shape != (3, 3):
+        hint = ": pass the rotation part T[:3, :3] of a 4x4 pose" if R.shape == (4, 4) else ""
+        raise InputError(f"rotation must be a 3x3 rotation matrix R_camera_body, got shape {R.shape}{hint}")
+    if not np.isfinite(R).all():
+        raise InputError("rotation contains NaN or infinite values; pass a 3x3 rotation matrix R_camera_body")
+    return check_rotation(R, "rotation")
+
+
+def _check_depth_known(box, intrinsics, distance) -> None:
+    """A box cut by the image border on both axes says nothing about the depth: ask for the distance
+    (as rbot.pose_search would, but naming this function's argument and rbot track's option)."""
+    x, y, w, h = box
+    cut_w = x <= 0.5 or x + w >= intrinsics.width - 0.5
+    cut_h = y <= 0.5 or y + h >= intrinsics.height - 0.5
+    if cut_w and cut_h and distance is None:
+        raise InputError(f"box {box} is cut by the image border on both axes, so its size says nothing about the "
+                         "body's distance: give distance= (metres; on the command line: --init-distance)")
 
 
 def _score(judged) -> float:

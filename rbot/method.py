@@ -7,7 +7,6 @@ collects per-stage times for benchmarks (off by default, free when off).
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -27,42 +26,37 @@ class Method:
         self.templates = templates
         self.intrinsics = intrinsics
         self.config = config
-        self.h_f = step_function(config.function_length, config.function_amplitude, config.function_slope)
-        self.var_min = min_variance(config.function_amplitude, config.function_slope)
-        self.scales = np.asarray(config.scales, dtype=np.int64)
-        self.sds = np.asarray(config.standard_deviations, dtype=np.float64)
-        # the first correspondence iteration with the global Newton steps only (TrackerConfig.global_only_last)
-        self.global_from = config.n_corr_iterations - config.global_only_last if config.global_only_last else 1 << 30
-        self._fewer = {}  # n -> this method on n lines (with_lines); "fast" -> fast_motion()
-        if config.search_every and config.search_twins:  # found now (5-50 ms, once per mesh), not in a tracked frame
-            from .twins import silhouette_twins
-
-            silhouette_twins(templates, intrinsics)
+        self.h_f = step_function(config.lines.function_length, config.lines.function_amplitude,
+                                 config.lines.function_slope)
+        self.var_min = min_variance(config.lines.function_amplitude, config.lines.function_slope)
+        self.scales = np.asarray(config.lines.scales, dtype=np.int64)
+        self.sds = np.asarray(config.lines.standard_deviations, dtype=np.float64)
+        self._variants = {}  # n -> this method on n lines (with_lines); "fast" -> fast_motion()
 
     def with_lines(self, n: int) -> "Method":
         """This method on its first min(n, n_lines) lines, min_valid_lines clipped to them: the
         cheap passes (pose-search prescoring, re-tracking kept frames). Made once per n."""
-        n = min(int(n), self.config.n_lines)
-        if n not in self._fewer:
+        n = min(int(n), self.config.lines.n_lines)
+        if n not in self._variants:
             cfg = self.config
-            self._fewer[n] = Method(self.templates, self.intrinsics,
-                                    replace(cfg, n_lines=n, min_valid_lines=min(cfg.min_valid_lines, n)))
-        return self._fewer[n]
+            self._variants[n] = Method(self.templates, self.intrinsics, cfg.with_values(
+                {"lines.n_lines": n, "lines.min_valid_lines": min(cfg.lines.min_valid_lines, n)}))
+        return self._variants[n]
 
     def fast_motion(self) -> "Method":
-        """This method with the wide basin of a fast-moving frame (TrackerConfig.fast_motion_scales
-        and fast_motion_iterations). Made once."""
-        if "fast" not in self._fewer:
+        """This method with the wide basin of a fast-moving frame (motion.fast_scales and
+        motion.fast_iterations). Made once."""
+        if "fast" not in self._variants:
             cfg = self.config
-            self._fewer["fast"] = Method(self.templates, self.intrinsics, replace(
-                cfg, scales=cfg.fast_motion_scales, n_corr_iterations=cfg.fast_motion_iterations))
-        return self._fewer["fast"]
+            self._variants["fast"] = Method(self.templates, self.intrinsics, cfg.with_values(
+                {"lines.scales": cfg.motion.fast_scales, "optimizer.n_corr_iterations": cfg.motion.fast_iterations}))
+        return self._variants["fast"]
 
     def for_frame(self, T_given, T_start) -> "Method":
         """The method of a frame that starts at T_start, predicted from T_given (4x4 poses): the
         wide basin (fast_motion) when the predicted motion moves the body's image by at least
-        config.fast_motion_px (rbot.motion.image_motion_px), else this one."""
-        px = self.config.fast_motion_px
+        config.motion.fast_px (rbot.motion.image_motion_px), else this one."""
+        px = self.config.motion.fast_px
         if px > 0 and T_start is not T_given and self.image_motion_px(T_given, T_start) >= px:
             return self.fast_motion()
         return self
@@ -72,17 +66,12 @@ class Method:
         with half the template diameter as radius)."""
         return image_motion_px(T_from, T_to, 0.5 * self.templates.diameter, self.intrinsics)
 
-    def n_update(self, i: int) -> int:
-        """Newton steps of correspondence iteration i: all n_update_iterations, or only the global
-        ones from global_from on."""
-        return self.config.n_global_iterations if i >= self.global_from else self.config.n_update_iterations
-
     def line_weights(self, lines, i: int) -> np.ndarray:
         """(M,) weight of each line in correspondence iteration i: 1 (SRT3D), or ICG's
         var_min / (k^2 sd_i^2) with the iteration's standard deviation."""
-        cfg = self.config
-        if cfg.standard_deviations:
-            sd = cfg.standard_deviations[min(i, len(cfg.standard_deviations) - 1)]
+        sds = self.config.lines.standard_deviations
+        if sds:
+            sd = sds[min(i, len(sds) - 1)]
             return self.var_min / (lines.k**2 * sd * sd)
         return np.ones(len(lines))
 

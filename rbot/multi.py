@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 
-from .averaging import iterate_and_evaluate
 from .camera import Intrinsics
 from .config import TrackerConfig
 from .errors import InputError
@@ -117,7 +116,7 @@ class MultiTracker:
             others = [d for o, d in enumerate(depth) if o != b and near[b][o]]
             nearest = others[0] if len(others) == 1 else np.minimum.reduce(others) if others else None
             maps.append(None if nearest is None else OcclusionMap(nearest, self.depth_cell_px,
-                                                                  tr.config.occlusion_dilation_px))
+                                                                  tr.config.lines.occlusion_dilation_px))
         return maps
 
     def _overlapping(self, poses) -> list:
@@ -136,7 +135,7 @@ class MultiTracker:
             # every point of the sphere projects within f r |t| / (z (z - r)) px of the centre's image
             extent = f * r * math.sqrt(x * x + y * y + z * z) / (z * (z - r))
             discs.append((cam.fx * x / z + cam.cx, cam.fy * y / z + cam.cy, extent))
-        pad = max(tr.config.occlusion_dilation_px for tr in self.trackers) + 2 * self.depth_cell_px
+        pad = max(tr.config.lines.occlusion_dilation_px for tr in self.trackers) + 2 * self.depth_cell_px
         near = [[False] * self.n_bodies for _ in range(self.n_bodies)]
         for b in range(self.n_bodies):
             for o in range(self.n_bodies):
@@ -173,7 +172,7 @@ class MultiTracker:
                              + (f" of length {len(poses)}" if hasattr(poses, "__len__") else ""))
         frame = self.trackers[0].prepare_frame(frame)
         T0 = [check_pose(T, f"poses[{k}]") for k, T in enumerate(poses)]
-        start = [tr.motion.predict(T) if tr.config.motion_prediction and not _refine else T
+        start = [tr.motion.predict(T) if tr.config.motion.prediction and not _refine else T
                  for tr, T in zip(self.trackers, T0)]
         results = [None] * self.n_bodies
         for k, tr in enumerate(self.trackers):
@@ -189,7 +188,7 @@ class MultiTracker:
             tr = self.trackers[k]
             tr.occlusion = maps[k]
             method = tr.method.for_frame(T0[k], start[k])
-            results[k], T_final = iterate_and_evaluate(tr, frame, T0[k], start[k], method)
+            results[k], T_final = tr.iterate_and_evaluate(frame, T0[k], start[k], method)
             if start[k] is not T0[k]:  # as Tracker does
                 results[k], T_final = look_again(tr, frame, T0[k], start[k], results[k], T_final)
             if T_final is not None:

@@ -67,18 +67,6 @@ def newton_step(gradient: np.ndarray, hessian: np.ndarray, tikhonov_rotation: fl
     return theta
 
 
-def pose_prior(T: np.ndarray, T_prior: np.ndarray, prior_rotation: float, prior_translation: float):
-    """The pull of a quadratic prior towards T_prior, to first order in the update's coordinates:
-    (gradient (6,), diagonal (6,)) to add to the ascent direction and to the damped system, with
-    e = (vee of the skew part of R_p^T R, R^T (t - t_p))."""
-    R, Rp = T[:3, :3], T_prior[:3, :3]
-    M = Rp.T @ R
-    e = np.array([0.5 * (M[2, 1] - M[1, 2]), 0.5 * (M[0, 2] - M[2, 0]), 0.5 * (M[1, 0] - M[0, 1]),
-                  *(R.T @ (T[:3, 3] - T_prior[:3, 3]))])
-    lam = np.array([prior_rotation] * 3 + [prior_translation] * 3)
-    return -lam * e, lam
-
-
 def apply_update(T_camera_body: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """T <- T @ Delta with Delta: X -> exp([omega]_x) (X + tau), theta = (omega, tau)."""
     return T_camera_body @ body_update(theta[:3], theta[3:])

@@ -166,7 +166,7 @@ class PoseSearch:
         """(K,) cheap scores of the poses Ts (contrast of a few coarse lines; 0 with too few lines)."""
         tr = self.tracker
         contrast, count = tr.backend.score_many(self.method_small, tr.histograms, frame, Ts, self.prescore_scale)
-        return np.where(count >= self.method_small.config.min_valid_lines, contrast, 0.0)
+        return np.where(count >= self.method_small.config.lines.min_valid_lines, contrast, 0.0)
 
     def search(self, frame, box, hypotheses=None, n_candidates: int = 3, n_first: int = 0) -> list:
         """Candidates in `box` (x, y, w, h px), best first: the best-prescored hypotheses, and the
@@ -179,7 +179,7 @@ class PoseSearch:
         scores = self.prescore(frame, Ts)
         order = np.argsort(-scores, kind="stable")[: self.refine]
         order = np.concatenate([np.arange(min(n_first, len(Ts))), order[order >= n_first]])
-        coarse = range(min(3, cfg.n_corr_iterations))
+        coarse = range(min(3, cfg.optimizer.n_corr_iterations))
         refined = []
         for k in order:
             if scores[k] <= 0:
@@ -190,7 +190,7 @@ class PoseSearch:
         refined.sort(key=lambda c: -c[0])
         out = []
         for _, T in refined[:n_candidates]:
-            T, n = tr.iterate(frame, T, range(len(coarse), cfg.n_corr_iterations))
+            T, n = tr.iterate(frame, T, range(len(coarse), cfg.optimizer.n_corr_iterations))
             r, p = tr.evaluate(frame, T, T, n)
             if p is not None:
                 out.append(Candidate(p, r.confidence, r.n_valid_lines))

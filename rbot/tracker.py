@@ -13,17 +13,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .averaging import iterate_and_evaluate
 from .backends import make_backend, numba_available  # noqa: F401  (numba_available: public helper)
 from .camera import Intrinsics
-from .config import PRESETS, TrackerConfig  # noqa: F401  (PRESETS re-exported)
+from .config import TrackerConfig
 from .corrections import history_for
 from .errors import InputError
 from .geometry import check_pose, polar_step
 from .histograms import ColorHistograms
 from .method import Method, StageTimers
 from .motion import ConstantVelocity
-from .recovery import Recovery, look_again
+from .recovery import LocalSearch, look_again
+from .twins import silhouette_twins
 
 
 @dataclass
@@ -45,12 +45,25 @@ class TrackResult:
 
 
 def check_frame(frame, intrinsics: Intrinsics) -> np.ndarray:
-    """Validate an (H, W, 3) uint8 RGB frame of the intrinsics' size; returns it unchanged."""
+    """Validate an (H, W, 3) uint8 RGB frame of the intrinsics' size; returns it, made C-contiguous
+    (a copy only when it is not: the compiled kernels would be compiled again for every memory
+    layout, 18-28 s on the first call)."""
     if not isinstance(frame, np.ndarray):
         raise InputError(f"frame must be a numpy array (H, W, 3) uint8 RGB, got {type(frame).__name__}")
     if frame.dtype != np.uint8:
-        raise InputError(f"frame must be uint8 RGB, got dtype {frame.dtype}; convert with "
-                         "(np.clip(img, 0, 1) * 255).astype(np.uint8) for floats in [0, 1]")
+        if frame.dtype == np.bool_:
+            how = "frame.astype(np.uint8) * 255 for a mask"
+        elif frame.dtype == np.uint16:
+            how = "(frame >> 8).astype(np.uint8) for 16-bit images (0..65535)"
+        elif frame.dtype == np.int8:
+            how = "(frame.astype(np.int16) + 128).astype(np.uint8) for signed 8-bit images (-128..127)"
+        elif np.issubdtype(frame.dtype, np.integer):
+            how = "np.clip(frame, 0, 255).astype(np.uint8) for values in 0..255"
+        elif np.issubdtype(frame.dtype, np.floating):
+            how = "(np.clip(frame, 0, 1) * 255).astype(np.uint8) for floats in [0, 1]"
+        else:
+            how = "an (H, W, 3) uint8 RGB image"
+        raise InputError(f"frame must be uint8 RGB, got dtype {frame.dtype}; convert with {how}")
     if frame.ndim == 2:
         raise InputError("frame is greyscale (H, W); rbot needs colour (H, W, 3) RGB, e.g. np.dstack([g, g, g])")
     if frame.ndim != 3 or frame.shape[2] != 3:
@@ -59,7 +72,7 @@ def check_frame(frame, intrinsics: Intrinsics) -> np.ndarray:
     if frame.shape[:2] != intrinsics.shape:
         raise InputError(f"frame is {frame.shape[1]}x{frame.shape[0]} but the intrinsics are "
                          f"{intrinsics.width}x{intrinsics.height}; resize the frame or use Intrinsics.scaled()")
-    return frame
+    return np.ascontiguousarray(frame)
 
 
 def _checked_arguments(templates, intrinsics, config) -> TrackerConfig:
@@ -75,8 +88,8 @@ def _checked_arguments(templates, intrinsics, config) -> TrackerConfig:
         raise InputError(f"config must be a TrackerConfig, got {type(config).__name__}")
     if not isinstance(intrinsics, Intrinsics):
         raise InputError(f"intrinsics must be an rbot.Intrinsics, got {type(intrinsics).__name__}")
-    if config.n_lines > templates.n_points:
-        raise InputError(f"config.n_lines={config.n_lines} exceeds the {templates.n_points} points per view "
+    if config.lines.n_lines > templates.n_points:
+        raise InputError(f"config.lines.n_lines={config.lines.n_lines} exceeds the {templates.n_points} points per view "
                          "of the templates; lower n_lines or precompute with more points")
     return config
 
@@ -91,17 +104,17 @@ class Tracker:
     motion model and the last good pose.
     """
 
-    def __init__(self, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig(),
+    def __init__(self, templates, intrinsics: Intrinsics, config: TrackerConfig | None = None,
                  backend: str = "auto"):
-        config = _checked_arguments(templates, intrinsics, config)
+        config = _checked_arguments(templates, intrinsics, TrackerConfig() if config is None else config)
         self.backend = make_backend(backend)
         self.templates = templates
         self.intrinsics = intrinsics
         self.config = config
         self.method = Method(templates, intrinsics, config)
-        self.histograms = ColorHistograms(config.n_bins)
-        self.motion = ConstantVelocity(config.prediction_gain)
-        self.recovery = Recovery()  # any object with search(); note(lost) is called after each frame if it has one
+        self.histograms = ColorHistograms(config.histograms.n_bins)
+        self.motion = ConstantVelocity(config.motion.gain)
+        self.recovery = LocalSearch()  # any object with search(); note(lost) is called after each frame if it has one
         self.timers = StageTimers()  # tracker.profile = True fills TrackResult.timings_ms (benchmarks)
         self.occlusion = None  # callable(center (M, 2), Xc (M, 3)) -> keep mask, set by MultiTracker
         self._last_good = None
@@ -112,9 +125,11 @@ class Tracker:
             from .undistort import Undistorter
 
             self._undistort = Undistorter(intrinsics)
+        if config.search.every and config.search.twins:  # found now (5-50 ms, once per mesh), not in a tracked frame
+            silhouette_twins(templates, intrinsics)
 
     @classmethod
-    def from_mesh(cls, mesh, intrinsics: Intrinsics, unit_in_metres=1.0, config: TrackerConfig = TrackerConfig(),
+    def from_mesh(cls, mesh, intrinsics: Intrinsics, unit_in_metres=1.0, config: TrackerConfig | None = None,
                   template_config=None, cache=True, T_body_mesh=None, progress: bool = False) -> "Tracker":
         """Build a tracker from a mesh file, a trimesh.Trimesh or an rbot.Body (see body_and_templates)."""
         body, t = body_and_templates(mesh, unit_in_metres, template_config, cache, T_body_mesh, progress)
@@ -137,19 +152,19 @@ class Tracker:
         frame = self.prepare_frame(frame)                                      # check inputs
         T_given = check_pose(T_camera_body)
         self.timers.clear()
-        predict = cfg.motion_prediction and not refine
+        predict = cfg.motion.prediction and not refine
         start = self.motion.predict(T_given) if predict else T_given           # predict
         if not self._colour_model_ready(frame, start):                         # initialise the colour model
             return self._remember(TrackResult(T_given, 0, 0.0, True, 0), refine, frame)
         method = self.method.for_frame(T_given, start)                         # a wider basin for fast motion
-        result, T_final = iterate_and_evaluate(self, frame, T_given, start, method)  # iterations, confidence
+        result, T_final = self.iterate_and_evaluate(frame, T_given, start, method)  # iterations, confidence
         if predict:                                                           # doubtful: from the given pose,
             result, T_final = look_again(self, frame, T_given, start, result, T_final)  # other rotations
-        if cfg.recovery and self._last_good is not None and (result.lost or result.confidence < cfg.doubt_threshold):
+        if cfg.recovery.enabled and self._last_good is not None and result.lost:  # search around the last good pose
             t0 = self.timers.tic()
             result, T_final = self.recovery.search(self, frame, T_given, result, T_final)
             self.timers.toc("recovery", t0)
-        if T_final is not None and not (cfg.recovery and result.lost):         # update the colour model
+        if T_final is not None and not (cfg.recovery.enabled and result.lost):         # update the colour model
             self.update_colour_model(frame, T_final)
         return self._remember(result, refine, frame)                           # motion model, last good pose
 
@@ -162,7 +177,7 @@ class Tracker:
     # ------------------------------------------------------------------ its steps
     def prepare_frame(self, frame) -> np.ndarray:
         """Validate a raw frame and undistort it when the intrinsics carry distortion."""
-        check_frame(frame, self.intrinsics)
+        frame = check_frame(frame, self.intrinsics)
         return frame if self._undistort is None else self._undistort(frame)
 
     def _colour_model_ready(self, frame, T) -> bool:
@@ -178,10 +193,16 @@ class Tracker:
         self.backend.update_colour_model(self.method, self.histograms, frame, T)
         self._separability_ref = self.histograms.separability() if self.histograms.initialized else None
 
-    def iterate(self, frame, T, iterations, fused: bool = True, method=None, average: int = 0):
-        """Correspondence iterations `iterations` from T: (T, Newton steps); average > 1: (mean, steps, last pose)."""
+    def iterate(self, frame, T, iterations, fused: bool = True, method=None):
+        """Correspondence iterations `iterations` from T: (T, Newton steps)."""
         return self.backend.iterations(self.method if method is None else method, self.histograms, frame, T,
-                                       iterations, self.occlusion, self.timers, fused, average=average)
+                                       iterations, self.occlusion, self.timers, fused)
+
+    def iterate_and_evaluate(self, frame, T_given, start, method):
+        """All correspondence iterations of `method` from pose `start`, then the confidence at the
+        pose they end at: (TrackResult, final pose or None) as evaluate gives them."""
+        T, n = self.iterate(frame, start, range(method.config.optimizer.n_corr_iterations), method=method)
+        return self.evaluate(frame, T_given, T, n)
 
     def evaluate(self, frame, T_given, T, n_iter):
         """(TrackResult, final pose or None): confidence and line count at the final pose T (after
@@ -190,14 +211,14 @@ class Tracker:
         t0 = self.timers.tic()
         T = polar_step(T)
         view, n_valid, confidence = self.backend.score(self.method, self.histograms, frame, T, self.occlusion)
-        if n_valid < self.config.min_valid_lines:
+        if n_valid < self.config.lines.min_valid_lines:
             self.timers.toc("confidence", t0)
             return TrackResult(T_given, n_valid, 0.0, True, n_iter, view), None
-        if self.config.normalised_confidence:
-            ref = self._separability_ref if self.config.reference_separability else None
+        if self.config.confidence.normalised:
+            ref = self._separability_ref if self.config.confidence.reference_separability else None
             confidence = min(1.0, confidence / max(self.histograms.separability() if ref is None else ref, 0.05))
         self.timers.toc("confidence", t0)
-        return TrackResult(T, n_valid, confidence, confidence < self.config.lost_threshold, n_iter, view), T
+        return TrackResult(T, n_valid, confidence, confidence < self.config.confidence.lost_threshold, n_iter, view), T
 
     def update_colour_model(self, frame, T) -> bool:
         """Once per frame at the final pose: sample fg/bg pixels along the contour normals."""
@@ -217,8 +238,8 @@ class Tracker:
         if refine:
             if not result.lost:
                 self.motion.replace_last(result.T_camera_body)
-        elif self.config.motion_prediction:
-            thr = self.config.lost_threshold
+        elif self.config.motion.prediction:
+            thr = self.config.confidence.lost_threshold
             quality = 0.0 if result.lost else float(np.clip(2.0 * (result.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1))
             self.motion.update(result.T_camera_body, quality)
         if not result.lost:
@@ -236,7 +257,12 @@ class Tracker:
             if T_camera_body is None:
                 raise InputError("reset(frame, T_camera_body) needs the pose together with the frame")
             frame = frame if _prepared else self.prepare_frame(frame)
-            T = check_pose(T_camera_body)
+            if _prepared:  # rbot's own callers (MultiTracker, initialize): a body behind the camera stays unset
+                T = check_pose(T_camera_body)
+            else:  # in front of the camera and nearer than 50 m (a translation in mm is refused)
+                from .corrections import check_entering_pose
+
+                T = check_entering_pose(T_camera_body)
         self.histograms.reset()
         self.motion.reset()
         self._last_good = None
@@ -250,7 +276,7 @@ class Tracker:
         if frame is not None and T[2, 3] > 0:
             self._initialise_colour_model(frame, T)
             self._last_good = T
-            if self.config.motion_prediction:
+            if self.config.motion.prediction:
                 self.motion.update(T, 1.0)
 
     def correct(self, T_camera_body, frame_index: int, force: bool = False):
@@ -318,7 +344,7 @@ def body_and_templates(mesh, unit_in_metres=1.0, template_config=None, cache=Tru
 
 
 def track(frame, T_camera_body, mesh=None, intrinsics: Intrinsics | None = None, unit_in_metres=1.0,
-          tracker: Tracker | None = None, config: TrackerConfig = TrackerConfig()) -> TrackResult:
+          tracker: Tracker | None = None, config: TrackerConfig | None = None) -> TrackResult:
     """One-body convenience: refine T_camera_body on frame.
 
     With tracker=, the call is tracker.track(frame, T_camera_body) (the tracker keeps its colour
@@ -330,7 +356,7 @@ def track(frame, T_camera_body, mesh=None, intrinsics: Intrinsics | None = None,
         if mesh is None or intrinsics is None:
             raise InputError("rbot.track needs either tracker= or both mesh= and intrinsics=")
         key = (str(mesh), _mtime(mesh), intrinsics.pinhole() if isinstance(intrinsics, Intrinsics) else intrinsics,
-               unit_in_metres, config.n_lines if isinstance(config, TrackerConfig) else None)
+               unit_in_metres, config.lines.n_lines if isinstance(config, TrackerConfig) else None)
         proto = _TEMPLATES.get(key)
         if proto is None:
             proto = Tracker.from_mesh(mesh, intrinsics, unit_in_metres, config)
@@ -356,11 +382,3 @@ def clear_template_memory() -> None:
 
 
 _TEMPLATES: dict = {}
-
-
-def __getattr__(name):
-    if name == "MultiTracker":  # it lived here before rbot 0.2; rbot.MultiTracker is the public name
-        from .multi import MultiTracker
-
-        return MultiTracker
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -98,5 +98,5 @@ def test_tracker_backend_still_compares_equal_to_its_name(templates_cache):
     from rbot import Intrinsics, Tracker, TrackerConfig
 
     _, t = templates_cache("house", n_divides=1, n_points=60)
-    tr = Tracker(t, Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128), TrackerConfig(n_lines=60), backend="numpy")
+    tr = Tracker(t, Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128), TrackerConfig(lines=dict(n_lines=60)), backend="numpy")
     assert tr.backend == "numpy" and tr.backend != "numba" and tr.backend.name == "numpy"

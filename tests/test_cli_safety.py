@@ -200,26 +200,15 @@ def test_S13_render_sequence_keeps_meshes_with_the_same_name_apart(tmp_path, cap
 def test_S14_evaluate_set_and_track_defaults(tmp_path, capsys):
     from rbot.cli.evaluate import parse_settings
 
-    assert parse_settings(["n_bins=16", "normalised_confidence=true", "scales=[6,3,1]"]) == {
-        "n_bins": 16, "normalised_confidence": True, "scales": (6, 3, 1)}
+    assert parse_settings(["histograms.n_bins=16", "confidence.normalised=true", "lines.scales=[6,3,1]"]) == {
+        "histograms.n_bins": 16, "confidence.normalised": True, "lines.scales": (6, 3, 1)}
     ds = tiny_dataset(tmp_path / "d")
-    for bad, match in (("n_binz=16", "TrackerConfig field"), ("n_bins=abc", "not a number"), ("n_bins=17", "n_bins")):
+    for bad, match in (("histograms.n_binz=16", "unknown parameter"), ("histograms.n_bins=abc", "not a number"),
+                       ("histograms.n_bins=17", "n_bins"), ("n_bins=16", "named 'histograms.n_bins'"),
+                       ("doubt_threshold=0.7", "measured, not adopted and removed")):
         rc, err = run(capsys, "evaluate", ds, "--quiet", "--set", bad)
         assert rc == 1 and match in err
     rc, err = run(capsys, "evaluate", ds, "--quiet", "--preset", "static", "--track-defaults")
     assert rc == 1 and "real tracker preset" in err
 
 
-def test_S15_track_global_search_needs_recovery(tmp_path, capsys):
-    from rbot.io import write_camera_file, write_pose_file
-
-    write_camera_file(tmp_path / "cam.json", Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128))
-    T = np.eye(4)
-    T[2, 3] = 0.6
-    write_pose_file(tmp_path / "init.json", T)
-    (tmp_path / "frames").mkdir()
-    write_frame(tmp_path / "frames" / "0.png", np.zeros((128, 160, 3), np.uint8))
-    rc, err = run(capsys, "track", tmp_path / "frames", "--mesh", HOUSE, "--camera", tmp_path / "cam.json",
-                  "--init-pose", tmp_path / "init.json", "--quiet", "--n-divides", "1", "--plain", "--global-search",
-                  "--out", tmp_path / "o")
-    assert rc == 1 and "needs recovery" in err

@@ -48,7 +48,7 @@ def test_history_keeps_the_motion_since_the_corrected_frame():
 @requires_render
 def test_correct_applies_reports_and_refuses(scene):
     _, t, T, img = scene
-    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS))
+    tr = Tracker(t, CAM, TrackerConfig().with_values({**TRACK_DEFAULTS}))
     r = tr.correct(T, 0)
     assert not r.applied and "not been reset" in r.reason
     tr.reset(img, T)
@@ -142,7 +142,7 @@ def test_a_correction_after_a_lost_stretch_is_retracked_over_the_kept_frames(sce
     wrong[:3, 3] += [0.15, 0.05, 0.0]
     out = {}
     for kept in (0, 8):  # without recovery, which would find the drill again by itself
-        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, normalised_confidence=True, correction_frames=kept))
+        tr = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True), confidence=dict(normalised=True), corrections=dict(kept_frames=kept)))
         tr.reset(frames[0], truth[0])
         P = tr.track(frames[1], wrong).T_camera_body
         for i in range(2, 7):
@@ -168,7 +168,7 @@ def test_a_correction_for_a_track_that_followed_the_body_retracks_the_current_fr
     iterations, not one per kept frame); the frames between get the correction moved the same way,
     and the current frame's image brings its pose back to the truth."""
     t, truth, frames = _turning_drill(scene)
-    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=8))
+    tr = Tracker(t, CAM, TrackerConfig().with_values({**TRACK_DEFAULTS, "corrections.kept_frames": 8}))
     tr.reset(frames[0], truth[0])
     P = truth[0]
     for i in range(1, 7):
@@ -192,7 +192,7 @@ def test_a_correction_for_a_track_that_followed_the_body_retracks_the_current_fr
 def _three_frames_and_a_far_correction(scene):
     """(tracker with 8 frames kept, tracked 3 frames on the scene's frame; the truth; the truth 10 cm off)."""
     _, t, T, img = scene
-    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=8))
+    tr = Tracker(t, CAM, TrackerConfig().with_values({**TRACK_DEFAULTS, "corrections.kept_frames": 8}))
     tr.reset(img, T)
     P = T
     for _ in range(3):
@@ -252,7 +252,7 @@ def test_multi_tracker_starts_and_corrects_one_body(templates_cache):
     T1 = _pose([0.4, 2.2, 0.3], [-0.2, 0.0, 0.9])
     T2 = _pose([1.0, 0.5, -0.3], [0.16, 0.02, 0.7])
     img = render_over_photo([b1, b2], [T1, T2], seed=3)
-    mt = MultiTracker([b1, b2], [t1, t2], CAM, TrackerConfig(**TRACK_DEFAULTS, correction_frames=4))
+    mt = MultiTracker([b1, b2], [t1, t2], CAM, TrackerConfig().with_values({**TRACK_DEFAULTS, "corrections.kept_frames": 4}))
     mt.reset(img, [T1, T2])
     X = T1[:3, :3] @ t1.centers[t1.closest_view(T1)].T + T1[:3, 3:4]  # the drill's box: its contour there
     u, v = CAM.fx * X[0] / X[2] + CAM.cx, CAM.fy * X[1] / X[2] + CAM.cy

@@ -25,7 +25,7 @@ def test_initialize_from_the_true_box_finds_the_pose(scene):
     """The drill's projected box grown by 10 %, no pose: the pose is found to 5 mm / 3 deg (templates
     of 642 views here), the tracker is reset there and tracks the next frame without being lost."""
     _, t, T, img = scene
-    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS))
+    tr = Tracker(t, CAM, TrackerConfig().with_values({**TRACK_DEFAULTS}))
     r = tr.initialize(img, _box(t, T))
     assert r.found and r.confidence > 0.8 and r.box_confidence * r.box_separability >= MIN_BOX_CONTRAST
     e_t, e_r = pose_errors(r.T_camera_body, T)
@@ -41,11 +41,11 @@ def test_candidates_are_ranked_by_both_colour_models(scene):
     """Best first by the mean of each candidate's confidence (its own colour model) and its contrast
     under the box's colour model, not clipped; box_confidence is the clipped one, in [0, 1]."""
     _, t, T, img = scene
-    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS))
+    tr = Tracker(t, CAM, TrackerConfig().with_values({**TRACK_DEFAULTS}))
     box = _box(t, T)
     r = tr.initialize(img, box, n_candidates=6)
     assert r.found and len(r.candidates) >= 2 and 0.0 <= r.box_confidence <= 1.0
-    model = box_colour_model(img, box, tr.config.n_bins)
+    model = box_colour_model(img, box, tr.config.histograms.n_bins)
     sep = max(model.separability(), 0.05)
     rank = [0.5 * (c.confidence + tr.backend.score(tr.method, model, img, c.T_camera_body)[2] / sep)
             for c in r.candidates]
@@ -58,7 +58,7 @@ def test_a_box_partly_outside_the_image(scene):
     """A box reaching past the image border is accepted (the size along the cut axis is not used)."""
     _, t, T, img = scene
     x, y, w, h = _box(t, T)
-    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS))
+    tr = Tracker(t, CAM, TrackerConfig().with_values({**TRACK_DEFAULTS}))
     r = tr.initialize(img, (x, y, w, h + 2000.0), distance=float(T[2, 3]))  # extends far below the image
     assert r.found
     e_t, e_r = pose_errors(r.T_camera_body, T)
@@ -69,7 +69,7 @@ def test_a_box_partly_outside_the_image(scene):
 def test_a_box_with_nothing_in_it_is_not_found(scene):
     """An empty corner of the photograph: a clear 'not found', no pose, the tracker forgets everything."""
     _, t, T, img = scene
-    tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS))
+    tr = Tracker(t, CAM, TrackerConfig().with_values({**TRACK_DEFAULTS}))
     tr.reset(img, T)
     r = tr.initialize(img, (5.0, 5.0, 90.0, 70.0))
     assert not r.found and r.T_camera_body is None and tr.last_good_pose is None

@@ -59,7 +59,7 @@ def test_options_off_reproduce_the_plain_method(scene):
     P = T.copy()
     P[:3, 3] += [0.01, -0.01, 0.01]
     out = []
-    for cfg in (TrackerConfig(), TrackerConfig(motion_prediction=True, prediction_gain=0.0)):
+    for cfg in (TrackerConfig(), TrackerConfig(motion=dict(prediction=True, gain=0.0))):
         tr = Tracker(t, CAM, cfg)
         tr.reset(img, T)
         out.append([tr.track(img, P).T_camera_body for _ in range(3)])
@@ -76,7 +76,7 @@ def test_background_only_frame_is_flagged_lost(scene):
     assert not tr.track(img, T).lost
     empty = MovingBackground(CAM, 2, seed=0).frame(0)  # the same photograph without the object
     res = tr.track(empty, T)
-    assert res.lost and res.confidence < TrackerConfig().lost_threshold
+    assert res.lost and res.confidence < TrackerConfig().confidence.lost_threshold
     assert np.all(np.isfinite(res.T_camera_body))
 
 
@@ -96,7 +96,7 @@ def test_recovery_beyond_the_basin(scene, displacement):
     img2 = render_over_photo([body], [T2])
     results = {}
     for recovery in (False, True):
-        tr = Tracker(t, CAM, TrackerConfig(recovery=recovery))
+        tr = Tracker(t, CAM, TrackerConfig(recovery=dict(enabled=recovery)))
         tr.reset(img, T)
         tr.track(img, T)
         res = tr.track(img2, T)
@@ -116,70 +116,17 @@ def test_a_refinement_of_the_same_frame_is_not_motion(scene):
     T0 = T.copy()
     T0[:3, :3] = exp_so3(np.array([0.0, 0.03, 0.0])) @ T[:3, :3]  # a start 1.7 deg and 8 mm off
     T0[:3, 3] += [0.008, 0.0, 0.0]
-    tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True))
+    tr = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True)))
     tr.reset(frame, T0)
     refined = tr.refine(frame, T0)
     assert not refined.lost and np.abs(refined.T_camera_body - T0).max() > 1e-4  # the pose was refined
     assert np.array_equal(tr.motion.velocity, np.zeros(6))
     assert np.allclose(tr.motion.predict(refined.T_camera_body), refined.T_camera_body)
-    plain = Tracker(t, CAM, TrackerConfig(motion_prediction=True))
+    plain = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True)))
     plain.reset(frame, T0)
     moved = plain.track(frame, T0)  # the same call as track(): the refinement becomes a velocity
     assert np.abs(plain.motion.velocity).max() > 1e-3 and not np.allclose(plain.motion.predict(moved.T_camera_body),
                                                                           moved.T_camera_body)
-
-
-@requires_render
-@pytest.mark.parametrize("template_seed", [0, 1])
-def test_global_search_finds_a_body_that_jumped_out_of_the_local_reach(scene, template_seed):
-    """The drill jumps 15 cm across the image: the local search (around the last good pose) cannot
-    reach it; the global search finds it from the colour model's foreground regions in the first lost
-    frame, flags that frame still lost (a candidate), and the next frame confirms it. The body is cut
-    by the image border there (confidence 0.61 at the true pose), so the candidate threshold is
-    lowered from its default 0.85 (which keeps clutter out when the body is gone, docs/results.md).
-    Two samples of contour points: the last good rotation must be refined whatever its cheap score
-    (with seed 1 it ranks 25th of 335 and a search of the best-scored alone ends 14 deg off)."""
-    body, t, T, img = scene
-    if template_seed:
-        from rbot import TemplateConfig, generate_templates
-
-        t = generate_templates(body, TemplateConfig(n_divides=t.config.n_divides, seed=template_seed))
-    T2 = T.copy()
-    T2[:3, 3] += [0.15, 0.05, 0.0]
-    img2 = render_over_photo([body], [T2])
-    out = {}
-    for global_search in (False, True):
-        tr = Tracker(t, CAM, TrackerConfig(recovery=True, global_search=global_search, normalised_confidence=True,
-                                           global_min_confidence=0.55))
-        tr.reset(img, T)
-        P, flags = T, []
-        for _ in range(3):
-            r = tr.track(img2, P)
-            P = r.T_camera_body
-            flags.append(r.lost)
-        out[global_search] = (flags, pose_errors(P, T2))
-    assert out[False][1][0] > 0.05  # the local search does not reach it
-    flags, (e_t, e_r) = out[True]
-    assert flags == [True, False, False] and e_t < 0.005 and e_r < 1.0
-
-
-def test_colour_candidates_find_the_foreground_region():
-    from rbot.histograms import ColorHistograms
-    from rbot.recovery import colour_candidates
-
-    h = ColorHistograms(16)
-    fg = np.tile(np.array([[200, 30, 30]], np.uint8), (500, 1))
-    bg = np.tile(np.array([[30, 120, 200]], np.uint8), (500, 1))
-    h.update(fg, bg, 1.0, 1.0)
-    frame = np.zeros((128, 160, 3), np.uint8)
-    frame[:] = (30, 120, 200)
-    frame[40:80, 100:140] = (200, 30, 30)  # a 40 x 40 px foreground square centred at (119.5, 59.5)
-    (u, v, size), = colour_candidates(h, frame)
-    assert abs(u - 119.5) < 3 and abs(v - 59.5) < 3 and 30 < size < 50
-    assert h.separability() > 0.99
-    h2 = ColorHistograms(16)
-    h2.update(fg, fg, 1.0, 1.0)
-    assert abs(h2.separability()) < 1e-12  # identical colours: nothing to separate
 
 
 @requires_render
@@ -198,11 +145,11 @@ def test_normalised_confidence_stays_above_the_threshold_on_noisy_frames(scene):
 
     frames = [noisy() for _ in range(6)]
     conf = {}
-    for name, cfg in (("plain", TrackerConfig()), ("normalised", TrackerConfig(normalised_confidence=True, n_bins=16))):
+    for name, cfg in (("plain", TrackerConfig()), ("normalised", TrackerConfig(confidence=dict(normalised=True), histograms=dict(n_bins=16)))):
         tr = Tracker(t, CAM, cfg)
         tr.reset(frames[0], T)
         conf[name] = [tr.track(f, T).confidence for f in frames[1:]]
-    assert min(conf["normalised"]) > TrackerConfig().lost_threshold
+    assert min(conf["normalised"]) > TrackerConfig().confidence.lost_threshold
     assert np.mean(conf["normalised"]) > np.mean(conf["plain"]) + 0.1, conf
 
 
@@ -217,13 +164,13 @@ def test_reference_separability_keeps_a_contaminated_colour_model_lost(scene):
     T_wrong[0, 3] += 0.03
     conf = {}
     for ref in (False, True):
-        tr = Tracker(t, CAM, TrackerConfig(normalised_confidence=True, n_bins=16, reference_separability=ref))
+        tr = Tracker(t, CAM, TrackerConfig(confidence=dict(normalised=True, reference_separability=ref), histograms=dict(n_bins=16)))
         tr.reset(img, T)
         conf[ref] = []
         for _ in range(10):
             conf[ref].append(tr.evaluate(img, T_wrong, T_wrong, 0)[0].confidence)
             tr.update_colour_model(img, T_wrong)
-    lost = TrackerConfig().lost_threshold
+    lost = TrackerConfig().confidence.lost_threshold
     assert conf[False][-1] > lost, conf
     assert max(conf[True]) < 0.6 * lost, conf
     tr.reset()  # reset forgets the reference with the model
@@ -247,53 +194,26 @@ def test_image_motion_in_pixels():
 
 
 def test_fast_motion_frames_take_the_wide_basin(scene):
-    """With fast_motion_px set, a frame whose prediction moves the body by more than that is tracked
+    """With motion.fast_px set, a frame whose prediction moves the body by more than that is tracked
     with the wide scales and more iterations; a slow one, the given pose and a refinement are not."""
     body, t, T, frame = scene
-    cfg = TrackerConfig(motion_prediction=True, fast_motion_px=30.0)
+    cfg = TrackerConfig(motion=dict(prediction=True, fast_px=30.0))
     tr = Tracker(t, CAM, cfg)
     slow, fast = T.copy(), T.copy()
     slow[:3, 3] += [0.002, 0.0, 0.0]   # ~2 px at 0.6 m
     fast[:3, 3] += [0.04, 0.0, 0.0]    # ~43 px
     assert tr.method.for_frame(T, slow) is tr.method
     wide = tr.method.for_frame(T, fast)
-    assert wide.config.scales == cfg.fast_motion_scales == (9, 7, 5, 2, 1) and wide.config.n_corr_iterations == 12
+    assert wide.config.lines.scales == cfg.motion.fast_scales == (9, 7, 5, 2, 1) and wide.config.optimizer.n_corr_iterations == 12
     assert tr.method.for_frame(T, T) is tr.method and tr.method.for_frame(T, fast) is wide  # made once
-    assert Tracker(t, CAM, TrackerConfig(motion_prediction=True)).method.for_frame(T, fast).config.scales == (5, 2, 2, 1)
-    for bad in (dict(fast_motion_px=-1.0), dict(fast_motion_scales=(0, 2)), dict(fast_motion_iterations=0)):
-        with pytest.raises(Exception, match="fast_motion"):
-            TrackerConfig(**bad)
-
-
-def test_second_opinion_replaces_a_doubtful_pose_only_by_a_clearly_better_one(scene):
-    """doubt_threshold: a frame that is not lost but doubtful gets the recovery hypotheses around
-    its own pose. From a pose 40 deg off about the line of sight (scored, not lost) one of them leads
-    back to the truth; at the true pose nothing scores 0.05 higher, so it is kept as it is."""
-    from rbot.geometry import exp_so3
-    from rbot.tracker import TrackResult
-
-    body, t, T, frame = scene
-    tr = Tracker(t, CAM, TrackerConfig(recovery=True, doubt_threshold=0.99))
-    tr.reset(frame, T)
-    z = T[:3, 3] / np.linalg.norm(T[:3, 3])
-    off = T.copy()
-    off[:3, :3] = exp_so3(z * np.radians(40.0)) @ T[:3, :3]
-    for start, should_move in ((off, True), (T, False)):
-        scored, _ = tr.evaluate(frame, start, start, 0)
-        doubtful = TrackResult(start, scored.n_valid_lines, scored.confidence, False, 0)
-        r, p = tr.recovery.search(tr, frame, start, doubtful, start)
-        if should_move:
-            et, er = pose_errors(p, T)
-            assert r.recovered and not r.lost and r.confidence >= scored.confidence + 0.05
-            assert et < 0.005 and er < 1.0, (et, er)
-        else:
-            assert r is doubtful and p is start
-    with pytest.raises(Exception, match="doubt_threshold"):
-        TrackerConfig(doubt_threshold=1.5)
+    assert Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True))).method.for_frame(T, fast).config.lines.scales == (5, 2, 2, 1)
+    for bad in (dict(fast_px=-1.0), dict(fast_scales=(0, 2)), dict(fast_iterations=0)):
+        with pytest.raises(Exception, match="motion.fast_"):
+            TrackerConfig(motion=bad)
 
 
 def test_restart_tracks_a_doubtful_frame_again_from_the_given_pose(scene):
-    """restart_threshold: a velocity learnt from a wrong jump (60 deg about the line of sight)
+    """restart.threshold: a velocity learnt from a wrong jump (60 deg about the line of sight)
     sends the prediction far off and the frame ends doubtful; tracked again from the pose given it
     comes back to the truth. Without the option the same frame stays off; a frame that ends above
     the threshold (a 4 cm jump the iterations undo) is the same with and without it."""
@@ -305,57 +225,23 @@ def test_restart_tracks_a_doubtful_frame_again_from_the_given_pose(scene):
     roll[:3, :3] = exp_so3(z * np.radians(60.0)) @ T[:3, :3]
     shift[0, 3] += 0.04
     out = {}
-    for jump, thr, px in (("roll", 0.0, 5.0), ("roll", 0.85, 5.0), ("roll", 0.85, 1e6), ("shift", 0.0, 5.0),
-                          ("shift", 0.5, 5.0)):
-        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, restart_threshold=thr, restart_min_px=px))
+    for jump, thr in (("roll", 0.0), ("roll", 0.85), ("shift", 0.0), ("shift", 0.5)):
+        tr = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True), restart=dict(threshold=thr)))
         tr.reset(frame, T)
         tr.motion.update(T)
         tr.motion.update(roll if jump == "roll" else shift)  # the velocity, applied again to the pose given
-        out["gated" if px == 1e6 else (jump, thr)] = tr.track(frame, T)
+        out[jump, thr] = tr.track(frame, T)
     assert pose_errors(out["roll", 0.0].T_camera_body, T)[1] > 10.0 and out["roll", 0.0].confidence < 0.85
     e_t, e_r = pose_errors(out["roll", 0.85].T_camera_body, T)
     assert e_t < 0.01 and e_r < 1.0 and out["roll", 0.85].confidence >= 0.85, (e_t, e_r)
-    # restart_min_px: a prediction that moved the image by less is not tried again (here: every one)
-    assert np.array_equal(out["gated"].T_camera_body, out["roll", 0.0].T_camera_body)
     assert out["shift", 0.0].confidence >= 0.5
     assert np.array_equal(out["shift", 0.0].T_camera_body, out["shift", 0.5].T_camera_body)
-    with pytest.raises(Exception, match="restart_threshold"):
-        TrackerConfig(restart_threshold=-0.1)
-    with pytest.raises(Exception, match="restart_min_px"):
-        TrackerConfig(restart_min_px=-1.0)
-
-
-def test_restart_on_a_confidence_drop(scene):
-    """restart_drop: the frame of the 60 deg velocity above, with no restart_threshold, is tracked
-    again because its confidence fell by more than restart_drop from the previous frame's (1 at
-    the reset), and comes back; after a frame as doubtful as this one it is not, and stays off."""
-    from rbot.geometry import exp_so3
-    from rbot.recovery import doubtful
-
-    body, t, T, frame = scene
-    z = T[:3, 3] / np.linalg.norm(T[:3, 3])
-    roll = T.copy()
-    roll[:3, :3] = exp_so3(z * np.radians(60.0)) @ T[:3, :3]
-    out = {}
-    for drop, previous in ((0.0, 1.0), (0.05, 1.0), (0.05, 0.0)):
-        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, restart_drop=drop))
-        tr.reset(frame, T)
-        tr.history.record(T, previous, same_frame=True)  # the confidence of the frame before
-        tr.motion.update(T)
-        tr.motion.update(roll)
-        out[drop, previous] = tr.track(frame, T)
-    off = out[0.0, 1.0]
-    assert pose_errors(off.T_camera_body, T)[1] > 10.0 and off.confidence < 0.95
-    e_t, e_r = pose_errors(out[0.05, 1.0].T_camera_body, T)
-    assert e_t < 0.01 and e_r < 1.0, (e_t, e_r)
-    assert np.array_equal(out[0.05, 0.0].T_camera_body, off.T_camera_body)
-    assert doubtful(tr, 0.99) is False and doubtful(tr, off.confidence - 0.06) is True
-    with pytest.raises(Exception, match="restart_drop"):
-        TrackerConfig(restart_drop=1.5)
+    with pytest.raises(Exception, match="restart.threshold"):
+        TrackerConfig(restart=dict(threshold=-0.1))
 
 
 def test_search_here_finds_a_flipped_track_again(scene):
-    """search_every: a track that ends turned 120 deg out of the image plane (the flips seen on the
+    """search.every: a track that ends turned 120 deg out of the image plane (the flips seen on the
     L-bracket and the house, confident enough not to be lost) is searched at its own position with
     the box start's rotation grid and comes back to the truth, flagged recovered, its velocity
     dropped; without the option it stays off; at the truth the search changes nothing."""
@@ -366,7 +252,7 @@ def test_search_here_finds_a_flipped_track_again(scene):
     flipped[:3, :3] = exp_so3(np.array([0.0, 1.0, 0.0]) * np.radians(120.0)) @ T[:3, :3]
     out = {}
     for every, start in ((0, flipped), (1, flipped), (0, T), (1, T)):
-        tr = Tracker(t, CAM, TrackerConfig(motion_prediction=True, search_every=every, search_below=1.0))
+        tr = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True), search=dict(every=every, below=1.0)))
         tr.reset(frame, T)
         out[every, start is T] = (tr.track(frame, start), tr)
     off, _ = out[0, False]
@@ -379,14 +265,14 @@ def test_search_here_finds_a_flipped_track_again(scene):
     # a lost frame is left to the recovery when it is on (its cost stays bounded)
     from rbot.recovery import search_here
 
-    rec = Tracker(t, CAM, TrackerConfig(motion_prediction=True, recovery=True, search_every=1, search_below=1.0))
+    rec = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True), recovery=dict(enabled=True), search=dict(every=1, below=1.0)))
     rec.reset(frame, T)
     lost = tr.evaluate(frame, flipped, flipped, 0)
     lost[0].lost = True
     kept = search_here(rec, frame, flipped, *lost)
     assert kept[0] is lost[0] and kept[1] is lost[1]
     assert search_here(tr, frame, flipped, *lost)[0].recovered  # without recovery it searches
-    with pytest.raises(Exception, match="search_every"):
-        TrackerConfig(search_every=-1)
-    with pytest.raises(Exception, match="search_below"):
-        TrackerConfig(search_below=2.0)
+    with pytest.raises(Exception, match="search.every"):
+        TrackerConfig(search=dict(every=-1))
+    with pytest.raises(Exception, match="search.below"):
+        TrackerConfig(search=dict(below=2.0))

@@ -30,7 +30,7 @@ def four_runs(tmp_path_factory):
 
 
 def _run(root, **kw):
-    return evaluate(TrackerFactory("srt3d", template_config=TCFG, motion_prediction=True, recovery=True), root,
+    return evaluate(TrackerFactory("srt3d", template_config=TCFG, **{"motion.prediction": True, "recovery.enabled": True}), root,
                     variants=["a_regular", "c_noisy"],
                     progress=False, make_scorer=ScorerFactory(symmetry={"house": (0.0, 0.0, 1.0)}), **kw)
 

@@ -58,7 +58,7 @@ def test_search_in_the_true_box_finds_the_pose(scene):
     """With the colour model of the first frame, a search in the body's box (grown 10 %) without any
     pose finds the drill to 5 mm / 2 deg, as the best candidate."""
     _, t, T, img = scene
-    tr = Tracker(t, CAM, TrackerConfig(normalised_confidence=True, reference_separability=True))
+    tr = Tracker(t, CAM, TrackerConfig(confidence=dict(normalised=True, reference_separability=True)))
     tr.reset(img, T)
     x, y, w, h = _contour_box(t, T)
     cands = PoseSearch(tr).search(img, (x - 0.05 * w, y - 0.05 * h, 1.1 * w, 1.1 * h))
@@ -75,35 +75,3 @@ def test_bad_boxes_are_refused():
     assert check_box((-10, -10, 50, 50), CAM) == (-10.0, -10.0, 50.0, 50.0)  # partly outside: allowed
 
 
-@requires_render
-def test_global_search_does_not_find_a_body_that_is_gone():
-    """The L-bracket leaves the image: 30 frames of the moving photograph it stood on. The global
-    search looks at the regions of body-like colour every frame; with its default candidate
-    threshold (global_min_confidence 0.85) it takes none for the body; at 0.6 it takes clutter for
-    the body on more than half of these frames (the reason for the default)."""
-    from test_real_inputs import MESHES
-
-    from rbot import TemplateConfig, generate_templates
-    from rbot.bench.render import Renderer
-    from rbot.bench.sequence import MovingBackground
-    from rbot.cli.common import centred_body
-    from rbot.config import TRACK_DEFAULTS
-    from rbot.geometry import exp_so3
-
-    body = centred_body(MESHES / "lbracket.obj", "m", True)
-    t = generate_templates(body, TemplateConfig(n_divides=3))
-    T = np.eye(4)
-    T[:3, :3] = exp_so3(np.random.default_rng(0).normal(size=3))
-    T[:3, 3] = [0.02, -0.01, 0.6]
-    background = MovingBackground(CAM, 40, seed=3)
-    first = Renderer(CAM, [body]).render([T], background=background.frame(0), masks=False).rgb
-    found = {}
-    for threshold in (0.6, TrackerConfig().global_min_confidence):
-        tr = Tracker(t, CAM, TrackerConfig(**TRACK_DEFAULTS, global_search=True, global_min_confidence=threshold))
-        tr.reset(first, T)
-        P, found[threshold] = T, 0
-        for i in range(10, 40):
-            r = tr.track(background.frame(i), P)
-            P = r.T_camera_body
-            found[threshold] += not r.lost
-    assert found[0.85] == 0 and found[0.6] > 10, found

@@ -16,7 +16,7 @@ def tracker(templates_cache):
     _, t = templates_cache("house", n_divides=1, n_points=60)
     from rbot import TrackerConfig
 
-    return t, TrackerConfig(n_lines=60)
+    return t, TrackerConfig(lines=dict(n_lines=60))
 
 
 poses = st.builds(
@@ -44,7 +44,7 @@ def test_never_nan_never_crash(tracker, pose, seed, kind):
         res = tr.track(frame, T)
         out = check_pose(res.T_camera_body)  # finite, rigid (raises otherwise)
         assert 0.0 <= res.confidence <= 1.0 and res.n_valid_lines >= 0
-        if res.lost and res.n_valid_lines < cfg.min_valid_lines:
+        if res.lost and res.n_valid_lines < cfg.lines.min_valid_lines:
             assert np.array_equal(out, T)
         T = out
 

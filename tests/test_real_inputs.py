@@ -143,7 +143,7 @@ def test_R8_track_init_pose_text_with_limited_precision(tmp_path, fmt):
 
 def test_R9_tracker_accepts_six_decimal_poses(templates_cache):
     _, t = house(templates_cache)
-    tr = Tracker(t, CAM, TrackerConfig(n_lines=60))
+    tr = Tracker(t, CAM, TrackerConfig(lines=dict(n_lines=60)))
     T = pose()
     T[:3, :3] = np.array([[float("%.6f" % v) for v in row] for row in rounding_victim()])
     frame = np.zeros((128, 160, 3), np.uint8)
@@ -309,7 +309,7 @@ def test_R19_corrupted_cache_is_regenerated_named_file_refused(tmp_path, small_t
     with pytest.raises(TemplateFileError):
         load_or_generate(body, cfg, named)
     with pytest.raises(TemplateFileError):
-        Tracker.from_mesh(MESHES / "house.obj", CAM, 1.0, TrackerConfig(n_lines=30), cfg, cache=named)
+        Tracker.from_mesh(MESHES / "house.obj", CAM, 1.0, TrackerConfig(lines=dict(n_lines=30)), cfg, cache=named)
     assert named.read_bytes() == bytes(data)
 
 
@@ -318,20 +318,21 @@ def test_R20_named_file_of_another_mesh_is_not_overwritten(tmp_path, small_templ
     named = tmp_path / "my_part.npz"
     named.write_bytes(path.read_bytes())
     with pytest.raises(TemplateFileError, match="another mesh"):
-        Tracker.from_mesh(MESHES / "lbracket.obj", CAM, 1.0, TrackerConfig(n_lines=30), t.config, cache=named)
+        Tracker.from_mesh(MESHES / "lbracket.obj", CAM, 1.0, TrackerConfig(lines=dict(n_lines=30)), t.config, cache=named)
     assert named.read_bytes() == path.read_bytes()
 
 
 # ---------------------------------------------------------------------------------------- 6. tracebacks
 @pytest.mark.parametrize("field, value", [
-    ("n_lines", "200"), ("n_lines", None), ("learning_rate_f", "0.2"), ("tikhonov_rotation", None),
-    ("recovery", "false"), ("motion_prediction", 1), ("scales", ("5", 2)), ("scales", (5.5,)),
-    ("considered_line_length", 1e9), ("min_valid_lines", -5), ("min_valid_lines", 500),
-    ("lost_threshold", float("nan")),
+    ("lines.n_lines", "200"), ("lines.n_lines", None), ("histograms.learning_rate_f", "0.2"),
+    ("optimizer.tikhonov_rotation", None), ("recovery.enabled", "false"), ("motion.prediction", 1),
+    ("lines.scales", ("5", 2)), ("lines.scales", (5.5,)), ("histograms.considered_line_length", 1e9),
+    ("lines.min_valid_lines", -5), ("lines.min_valid_lines", 500), ("confidence.lost_threshold", float("nan")),
+    ("lines.scales", (10**30,)), ("lines.function_slope", 1e6), ("lines.standard_deviations", (1e-300,)),
 ])
 def test_R21_bad_tracker_config_fields(field, value):
-    with pytest.raises(InputError, match=field):
-        TrackerConfig(**{field: value})
+    with pytest.raises(InputError, match=field.replace(".", r"\.")):
+        TrackerConfig().with_values({field: value})
 
 
 @pytest.mark.parametrize("field, value", [("n_divides", "4"), ("n_points", None), ("sphere_radius", "0.8"),
@@ -394,7 +395,7 @@ def test_R26_wrong_argument_types(templates_cache):
 def test_R27_from_mesh_takes_a_trimesh_and_a_dict(tmp_path, monkeypatch):
     monkeypatch.setenv("RBOT_CACHE", str(tmp_path))
     m = trimesh.load(MESHES / "house.obj", force="mesh", process=False)
-    tr = Tracker.from_mesh(m, CAM, 1.0, TrackerConfig(n_lines=30), {"n_divides": 1, "n_points": 30})
+    tr = Tracker.from_mesh(m, CAM, 1.0, TrackerConfig(lines=dict(n_lines=30)), {"n_divides": 1, "n_points": 30})
     assert tr.templates.n_views == 42
 
 
@@ -402,14 +403,14 @@ def test_R28_multitracker_reset_arguments(templates_cache):
     from rbot import MultiTracker
 
     b, t = house(templates_cache)
-    mt = MultiTracker([b, b], [t, t], CAM, TrackerConfig(n_lines=60))
+    mt = MultiTracker([b, b], [t, t], CAM, TrackerConfig(lines=dict(n_lines=60)))
     frame = np.zeros((128, 160, 3), np.uint8)
     with pytest.raises(InputError, match="list of 2 poses"):
         mt.reset(frame, [pose()])
     with pytest.raises(InputError, match="which must be a body index"):
         mt.reset(frame, [pose(), pose()], which=5)
     with pytest.raises(InputError, match="2 configs for 2 bodies|1 configs for 2 bodies"):
-        MultiTracker([b, b], [t, t], CAM, [TrackerConfig(n_lines=60)])
+        MultiTracker([b, b], [t, t], CAM, [TrackerConfig(lines=dict(n_lines=60))])
 
 
 def test_R29_unwritable_cache_warns_and_still_tracks(tmp_path, monkeypatch, capsys):
@@ -489,7 +490,7 @@ def test_R34_track_shortcut_has_no_hidden_state(tmp_path, monkeypatch, scene):
 
 def test_R35_reset_validates_before_it_forgets(templates_cache):
     _, t = house(templates_cache)
-    tr = Tracker(t, CAM, TrackerConfig(n_lines=60))
+    tr = Tracker(t, CAM, TrackerConfig(lines=dict(n_lines=60)))
     frame = np.full((128, 160, 3), 90, np.uint8)
     frame[40:90, 50:110] = 200
     tr.reset(frame, pose())
@@ -505,7 +506,7 @@ def test_R36_returned_pose_does_not_alias_the_tracker(scene):
     from rbot import RBOT_INTRINSICS
 
     body, t, T, frame = scene
-    tr = Tracker(t, RBOT_INTRINSICS, TrackerConfig(motion_prediction=True))
+    tr = Tracker(t, RBOT_INTRINSICS, TrackerConfig(motion=dict(prediction=True)))
     tr.reset(frame, T)
     r = tr.track(frame, T)
     assert not r.lost
@@ -742,7 +743,7 @@ def test_R47_rbot_bcot_and_bop_give_the_same_scores(rendered_rbot, tmp_path):
     write_bcot_sequence(tmp_path / "bcot", "a_regular", "house", src.camera, P, frames, src.mesh_path("house"))
     write_bop_scene(tmp_path / "bop", "test", 1, 1, src.camera, P, frames, src.mesh_path("house"))
     factory = make_tracker_factory("srt3d", template_config=TemplateConfig(n_divides=2, n_points=100),
-                                   n_lines=100)
+                                   **{"lines.n_lines": 100})
     scores = {}
     for name, root in (("rbot", copy), ("bcot", tmp_path / "bcot"), ("bop", tmp_path / "bop")):
         (r,) = evaluate(factory, root, progress=False, variants=None if name != "rbot" else ["a_regular"])

@@ -29,7 +29,7 @@ def pose(z=0.6, x=0.0):
 def tracker(house):
     from rbot import TrackerConfig
 
-    return Tracker(house[1], CAM, TrackerConfig(n_lines=60))
+    return Tracker(house[1], CAM, TrackerConfig(lines=dict(n_lines=60)))
 
 
 FRAMES = {

@@ -64,7 +64,7 @@ def test_track_a_rendered_mp4(tmp_path):
     # --set: a TrackerConfig field on top of the defaults reaches the tracker (other poses, as good)
     rc = main(["track", str(tmp_path / "seq.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
                str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "init.json"), "--out", str(tmp_path / "set"),
-               "--n-divides", "3", "--quiet", "--set", "global_only_last=1"])
+               "--n-divides", "3", "--quiet", "--set", "lines.n_lines=150"])
     assert rc == 0
     other = [json.loads(line) for line in (tmp_path / "set" / "poses.jsonl").read_text().splitlines()]
     moved = [np.abs(np.array(a["T_camera_body"]) - np.array(b["T_camera_body"])).max() for a, b in zip(rows[1:], other[1:])]
@@ -78,7 +78,8 @@ def test_track_errors(tmp_path, capsys):
     rc = main(["track", str(tmp_path / "none.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
                str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "a.json"), "--init-pose", str(tmp_path / "b.json")])
     assert rc == 1 and "one pose per mesh" in capsys.readouterr().err
-    for bad, says in (("no_such_field=1", "TrackerConfig field"), ("global_only_last=9", "global_only_last")):
+    for bad, says in (("no_such_field=1", "unknown parameter"), ("optimizer.n_global_iterations=9", "n_global_iterations"),
+                      ("n_lines=100", "named 'lines.n_lines'")):
         rc = main(["track", str(tmp_path / "none.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
                    str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "a.json"), "--set", bad,
                    "--out", str(tmp_path / "out")])

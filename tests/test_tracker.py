@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 from conftest import render_over_photo, requires_render
@@ -5,6 +7,7 @@ from conftest import render_over_photo, requires_render
 import rbot
 from rbot import RBOT_INTRINSICS, InputError, MultiTracker, Tracker, TrackerConfig
 from rbot.bench.metrics import pose_errors
+from rbot.config import TRACK_DEFAULTS, LineConfig
 from rbot.correspondence import Lines, distributions, min_variance, moments, step_function
 from rbot.geometry import exp_so3
 from rbot.histograms import ColorHistograms
@@ -130,7 +133,7 @@ BACKENDS = ["numpy"] + (["numba"] if rbot.tracker.numba_available() else [])
 @pytest.mark.parametrize("preset", ["srt3d", "icg"])
 def test_converges_on_coloured_mesh(scene, rng, preset, backend):
     _, t, T, img = scene
-    _converges(t, T, img, rng, rbot.tracker.PRESETS[preset](), backend=backend)
+    _converges(t, T, img, rng, rbot.config.PRESETS[preset](), backend=backend)
 
 
 @requires_render
@@ -138,7 +141,7 @@ def test_converges_on_coloured_mesh(scene, rng, preset, backend):
 @pytest.mark.parametrize("preset", ["srt3d", "icg"])
 def test_numba_and_numpy_paths_agree(scene, rng, preset):
     _, t, T, img = scene
-    cfg = rbot.tracker.PRESETS[preset]()
+    cfg = rbot.config.PRESETS[preset]()
     P0 = _perturb(T, rng)
     out = {}
     for backend in BACKENDS:
@@ -155,31 +158,6 @@ def test_numba_and_numpy_paths_agree(scene, rng, preset):
         assert np.allclose(a.T_camera_body, b.T_camera_body, atol=1e-9)
         assert a.n_valid_lines == b.n_valid_lines and abs(a.confidence - b.confidence) < 1e-9
     assert np.allclose(ha, hb, atol=1e-12)
-
-
-@requires_render
-@pytest.mark.skipif(len(BACKENDS) < 2, reason="numba is not installed")
-def test_pose_prior_is_the_same_in_every_path_and_holds_the_start(scene, rng):
-    """prior_rotation / prior_translation: the fused compiled loop, the compiled per-iteration path
-    and the numpy reference give the same pose to 1e-9; a very strong prior keeps the start pose,
-    a moderate one still converges from a perturbed start."""
-    _, t, T, img = scene
-    P0 = _perturb(T, rng)
-    cfg = TrackerConfig(prior_rotation=2000.0, prior_translation=200000.0)
-    poses = []
-    for backend, fused in (("numpy", True), ("numba", True), ("numba", False)):
-        tr = Tracker(t, CAM, cfg, backend=backend)
-        tr.reset(img, T)
-        poses.append(tr.iterate(img, P0, range(cfg.n_corr_iterations), fused=fused)[0])
-    assert np.abs(poses[0] - poses[1]).max() < 1e-9 and np.abs(poses[1] - poses[2]).max() < 1e-9
-    et, er = pose_errors(poses[1], T)
-    assert et < 0.005 and er < 1.5, (et, er)
-    stiff = Tracker(t, CAM, TrackerConfig(prior_rotation=1e9, prior_translation=1e11))
-    stiff.reset(img, T)
-    held = stiff.iterate(img, P0, range(7))[0]
-    assert np.abs(held - P0).max() < 1e-4
-    with pytest.raises(InputError, match="prior"):
-        TrackerConfig(prior_rotation=-1.0)
 
 
 @requires_render
@@ -266,8 +244,9 @@ def test_bad_poses(templates_cache, pose, match):
         Tracker(t, CAM).track(np.zeros((512, 640, 3), np.uint8), pose)
 
 
-@pytest.mark.parametrize("kw", [dict(n_bins=10), dict(scales=(0,)), dict(function_amplitude=0.6),
-                                dict(learning_rate_f=0.0), dict(n_global_iterations=3), dict(n_lines=2.5)])
+@pytest.mark.parametrize("kw", [dict(histograms=dict(n_bins=10)), dict(lines=dict(scales=(0,))),
+                                dict(lines=dict(function_amplitude=0.6)), dict(histograms=dict(learning_rate_f=0.0)),
+                                dict(optimizer=dict(n_global_iterations=3)), dict(lines=dict(n_lines=2.5))])
 def test_bad_config(kw):
     with pytest.raises(InputError):
         TrackerConfig(**kw)
@@ -275,17 +254,48 @@ def test_bad_config(kw):
 
 def test_config_presets_and_round_trip():
     icg = TrackerConfig.icg()
-    assert icg.standard_deviations == (15.0, 5.0, 3.5, 1.5) and icg.n_bins == 16 and icg.scale(9) == 1
-    assert TrackerConfig.from_dict(icg.to_dict()) == icg
-    assert TrackerConfig().scales == (5, 2, 2, 1) and TrackerConfig().scale(6) == 1
-    with pytest.raises(InputError, match="unknown"):
-        TrackerConfig.from_dict({"n_line": 3})
+    assert icg.lines.standard_deviations == (15.0, 5.0, 3.5, 1.5) and icg.histograms.n_bins == 16
+    assert icg.lines.scale(9) == 1 and TrackerConfig().lines.scales == (5, 2, 2, 1)
+    assert TrackerConfig.from_dict(icg.to_dict()) == icg == TrackerConfig.from_dict(icg.to_flat_dict())
+    assert TrackerConfig.icg({"lines.n_lines": 100}).lines.n_lines == 100
+    defaults = TrackerConfig.track_defaults()
+    assert defaults == TrackerConfig().with_values(TRACK_DEFAULTS) and defaults.motion.prediction
+    assert TrackerConfig.track_defaults("icg").lines.standard_deviations == icg.lines.standard_deviations
+    assert TrackerConfig(lines=dict(n_lines=60)) == TrackerConfig(lines=LineConfig(n_lines=60))
+    assert TrackerConfig().value("search.twins") is True
+    json.dumps(defaults.to_dict())  # JSON-ready
+
+
+@pytest.mark.parametrize("call, says", [
+    (lambda: TrackerConfig.from_dict({"n_line": 3}), "unknown parameter 'n_line'"),
+    (lambda: TrackerConfig.from_dict({"lines.n_line": 3}), "unknown parameter 'lines.n_line'"),
+    (lambda: TrackerConfig.from_dict({"n_lines": 3}), "'n_lines' is named 'lines.n_lines' since rbot 0.2.0"),
+    (lambda: TrackerConfig.from_dict({"motion_prediction": True}), "named 'motion.prediction'"),
+    (lambda: TrackerConfig.from_dict({"recovery": True}), "recovery.enabled"),
+    (lambda: TrackerConfig.from_dict({"doubt_threshold": 0.7}), "measured, not adopted and removed"),
+    (lambda: TrackerConfig.from_dict([1, 2]), "takes a dict"),
+    (lambda: TrackerConfig(n_lines=60), "TrackerConfig\\(lines=dict\\(n_lines=...\\)\\)"),
+    (lambda: TrackerConfig(foo=1), "unknown parameter 'foo'"),
+    (lambda: TrackerConfig(lines=3), "lines must be an rbot.config.LineConfig or a dict"),
+    (lambda: LineConfig(n_bins=16), "'n_bins' is named 'histograms.n_bins'"),
+    (lambda: LineConfig(5), "keyword arguments only"),
+    (lambda: TrackerConfig(motion=dict(motion_prediction=True)), "it is 'prediction'"),
+    (lambda: TrackerConfig().with_values([("lines.n_lines", 3)]), "takes a dict"),
+    (lambda: TrackerConfig().with_values({3: 1}), "names are strings"),
+    (lambda: TrackerConfig().with_values({"lines.scales": (10**30,)}), "lines.scales must be integers"),
+    (lambda: TrackerConfig().with_values({"optimizer.learning_rate": 10**400}), "finite number"),
+    (lambda: TrackerConfig().with_values({"lines.function_slope": 1e6}), "function_slope"),
+    (lambda: TrackerConfig().with_values({"lines.standard_deviations": (1e-300,)}), "standard_deviations"),
+])
+def test_config_names_and_values_are_checked_with_the_fix(call, says):
+    with pytest.raises(InputError, match=says):
+        call()
 
 
 def test_n_lines_larger_than_templates(templates_cache):
     _, t = templates_cache("drill")
     with pytest.raises(InputError, match="exceeds"):
-        Tracker(t, CAM, TrackerConfig(n_lines=500))
+        Tracker(t, CAM, TrackerConfig(lines=dict(n_lines=500)))
 
 
 @requires_render
@@ -387,7 +397,7 @@ def test_multi_body_far_apart_tracks_as_independent_trackers(templates_cache):
 
 
 def test_multi_body_restarts_a_doubtful_body_as_a_tracker_does(templates_cache):
-    """restart_threshold in MultiTracker: a body sent far off by a wrong velocity (60 deg about its
+    """restart.threshold in MultiTracker: a body sent far off by a wrong velocity (60 deg about its
     line of sight) is tracked again from the pose given, exactly as a lone Tracker with the same
     configuration and velocity does, and ends on the truth."""
     b1, t1 = templates_cache("drill")
@@ -395,7 +405,7 @@ def test_multi_body_restarts_a_doubtful_body_as_a_tracker_does(templates_cache):
     T1 = _pose([0.4, 2.2, 0.3], [-0.2, 0.0, 0.9])
     T2 = _pose([1.0, 0.5, -0.3], [0.16, 0.02, 0.7])
     img = render_over_photo([b1, b2], [T1, T2], seed=3)
-    cfg = TrackerConfig(motion_prediction=True, restart_threshold=0.85)
+    cfg = TrackerConfig(motion=dict(prediction=True), restart=dict(threshold=0.85))
     z = T1[:3, 3] / np.linalg.norm(T1[:3, 3])
     jump = T1.copy()
     jump[:3, :3] = exp_so3(z * np.radians(60.0)) @ T1[:3, :3]
@@ -414,7 +424,7 @@ def test_multi_body_restarts_a_doubtful_body_as_a_tracker_does(templates_cache):
 
 
 def test_multi_body_searches_a_flipped_body_as_a_tracker_does(templates_cache):
-    """search_every in MultiTracker: a body given 120 deg out of the image plane is searched at
+    """search.every in MultiTracker: a body given 120 deg out of the image plane is searched at
     its own position, exactly as a lone Tracker with the same configuration does, and ends on
     the truth, flagged recovered; the other body is left as it was tracked."""
     b1, t1 = templates_cache("drill")
@@ -422,7 +432,7 @@ def test_multi_body_searches_a_flipped_body_as_a_tracker_does(templates_cache):
     T1 = _pose([0.4, 2.2, 0.3], [-0.2, 0.0, 0.9])
     T2 = _pose([1.0, 0.5, -0.3], [0.16, 0.02, 0.7])
     img = render_over_photo([b1, b2], [T1, T2], seed=3)
-    cfg = TrackerConfig(motion_prediction=True, search_every=1, search_below=1.0)
+    cfg = TrackerConfig(motion=dict(prediction=True), search=dict(every=1, below=1.0))
     flipped = T1.copy()
     flipped[:3, :3] = exp_so3(np.array([0.0, 1.0, 0.0]) * np.radians(120.0)) @ T1[:3, :3]
     mt = MultiTracker([b1, b2], [t1, t2], CAM, cfg)
@@ -437,99 +447,3 @@ def test_multi_body_searches_a_flipped_body_as_a_tracker_does(templates_cache):
     assert pose_errors(got[1].T_camera_body, T2)[1] < 2.0
 
 
-@requires_render
-def test_averaging_the_last_iterations_in_every_path(scene, rng):
-    """average_last: the fused compiled loop, the compiled per-iteration path and the numpy reference
-    give the same mean of the poses after the last iterations, made a rotation again (mean_pose),
-    and on perturbed starts it lies nearer the truth than the pose after the last iteration."""
-    from rbot.backends.base import mean_pose
-
-    _, t, T, img = scene
-    P0 = _perturb(T, rng)
-    poses = []
-    for backend, fused in (("numpy", True), ("numba", True), ("numba", False)):
-        tr = Tracker(t, CAM, TrackerConfig(average_last=4), backend=backend)
-        tr.reset(img, T)
-        poses.append(tr.iterate(img, P0, range(7), fused=fused, average=4)[0])
-    assert np.abs(poses[0] - poses[1]).max() < 1e-9 and np.abs(poses[1] - poses[2]).max() < 1e-9
-    after = [tr.iterate(img, P0, range(k))[0] for k in (4, 5, 6, 7)]  # the poses after iterations 3..6
-    mean = np.mean(after, axis=0)
-    assert np.abs(poses[1][:3, 3] - mean[:3, 3]).max() < 1e-9 and np.abs(poses[1][:3, :3] - mean[:3, :3]).max() < 1e-3
-    assert np.abs(mean_pose(4 * mean, 4) - poses[1]).max() < 1e-9
-    R = poses[1][:3, :3]
-    assert np.abs(R @ R.T - np.eye(3)).max() < 1e-12 and abs(np.linalg.det(R) - 1) < 1e-12
-    assert np.array_equal(poses[1][3], [0, 0, 0, 1])
-    errors = {0: [], 4: []}
-    for a in errors:
-        tr = Tracker(t, CAM, TrackerConfig(average_last=a))
-        tr.reset(img, T)
-        for s in range(8):
-            start = _perturb(T, np.random.default_rng(100 + s))
-            errors[a].append(pose_errors(tr.iterate(img, start, range(7), average=a)[0], T)[1])
-    assert np.mean(errors[4]) < 0.8 * np.mean(errors[0]), errors  # measured 0.145 against 0.204 deg
-    for bad in (-1, 8):
-        with pytest.raises(InputError, match="average_last"):
-            TrackerConfig(average_last=bad)
-
-
-@requires_render
-def test_global_steps_only_in_the_last_iterations(scene, rng):
-    """global_only_last: the fused compiled loop, the per-iteration path and the numpy reference take
-    the same steps (the global Newton step only in the last iterations: one step each there, not
-    two); it equals a learning rate of 0 there, and on perturbed starts ends nearer the truth."""
-    _, t, T, img = scene
-    P0 = _perturb(T, rng)
-    poses, steps = [], []
-    for backend, fused in (("numpy", True), ("numba", True), ("numba", False)):
-        tr = Tracker(t, CAM, TrackerConfig(global_only_last=2), backend=backend)
-        tr.reset(img, T)
-        P, n = tr.iterate(img, P0, range(7), fused=fused)
-        poses.append(P)
-        steps.append(n)
-    assert np.abs(poses[0] - poses[1]).max() < 1e-9 and np.abs(poses[1] - poses[2]).max() < 1e-9
-    assert steps == [12, 12, 12]  # 5 iterations x 2 steps + 2 x 1
-    tr = Tracker(t, CAM, TrackerConfig())
-    tr.reset(img, T)
-    P, _ = tr.iterate(img, P0, range(5))
-    lr0 = Tracker(t, CAM, TrackerConfig(learning_rate=0.0))
-    lr0.reset(img, T)
-    P, _ = lr0.iterate(img, P, range(5, 7))  # the local step of learning rate 0 moves nothing
-    assert np.abs(P - poses[1]).max() < 1e-9
-    errors = {0: [], 2: []}
-    for k in errors:
-        tr = Tracker(t, CAM, TrackerConfig(global_only_last=k))
-        tr.reset(img, T)
-        for s in range(8):
-            errors[k].append(pose_errors(tr.iterate(img, _perturb(T, np.random.default_rng(100 + s)), range(7))[0], T)[1])
-    assert np.mean(errors[2]) < 0.8 * np.mean(errors[0]), errors
-    for bad in ({"global_only_last": -1}, {"global_only_last": 8}, {"global_only_last": 1, "n_global_iterations": 0}):
-        with pytest.raises(InputError, match="global_only_last"):
-            TrackerConfig(**bad)
-
-
-@requires_render
-def test_the_mean_pose_is_kept_only_where_the_frame_is_confident(scene, rng):
-    """rbot.averaging: the iterations give the mean and the last pose (the last equal to the
-    iterations without averaging); the mean is scored and kept at average_min_confidence or above,
-    else the last pose is scored and kept."""
-    from rbot.averaging import iterate_and_evaluate
-    from rbot.tracker import TrackResult
-
-    _, t, T, img = scene
-    P0 = _perturb(T, rng)
-    plain = Tracker(t, CAM, TrackerConfig())
-    plain.reset(img, T)
-    T_mean, _, T_last = plain.iterate(img, P0, range(7), average=2)
-    assert np.abs(T_last - plain.iterate(img, P0, range(7))[0]).max() < 1e-12
-    assert pose_errors(T_mean, T_last)[1] > 1e-3  # the two differ, so the choice below is seen
-    for threshold, want in ((0.7, T_mean), (0.9, T_last)):
-        tr = Tracker(t, CAM, TrackerConfig(average_last=2, average_min_confidence=threshold))
-        tr.reset(img, T)
-        scored = []
-        tr.evaluate = lambda frame, T_given, P, n: (scored.append(P.copy()),
-                                                    (TrackResult(P, 100, 0.8, False, n), P))[1]
-        result, T_final = iterate_and_evaluate(tr, img, P0, P0, tr.method)
-        assert np.abs(T_final - want).max() < 1e-12 and np.abs(result.T_camera_body - want).max() < 1e-12
-        assert len(scored) == (1 if want is T_mean else 2)
-    with pytest.raises(InputError, match="average_min_confidence"):
-        TrackerConfig(average_min_confidence=1.5)

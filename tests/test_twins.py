@@ -59,7 +59,7 @@ def test_the_bottle_has_the_twins_of_its_body_frame(templates_cache, shared_mesh
 def test_the_search_takes_the_twin_nearest_the_track(templates_cache):
     """Handed the mug upside down as the search's only candidate, the choice (nearest_twin_of)
     comes back right side up when the track was right side up (the frame scores the two within
-    TWIN_TOLERANCE), and stays upside down when the track was; with search_twins=False, and for
+    TWIN_TOLERANCE), and stays upside down when the track was; with search.twins=False, and for
     the drill, which has no twin, the candidate is taken as it is."""
     from rbot.recovery import TWIN_TOLERANCE, nearest_twin_of
 
@@ -70,7 +70,7 @@ def test_the_search_takes_the_twin_nearest_the_track(templates_cache):
     near_truth = turned(T, exp_so3(np.radians(8.0) * np.array([0.0, 0.0, 1.0])))
     out = {}
     for twins in (True, False):
-        tr = Tracker(t, CAM, TrackerConfig(search_twins=twins))
+        tr = Tracker(t, CAM, TrackerConfig(search=dict(twins=twins)))
         tr.reset(frame, T)
         conf = tr.evaluate(frame, upside_down, upside_down, 0)[0].confidence
         won = [Candidate(upside_down, conf, 200)]
@@ -102,7 +102,7 @@ class _ScoredTracker:
         from types import SimpleNamespace
 
         self.templates, self.intrinsics = templates, CAM
-        self.config = SimpleNamespace(search_twins=twins)
+        self.config = SimpleNamespace(search=SimpleNamespace(twins=twins))
         self.scores = scores
         self.evaluated = []
 

@@ -4,8 +4,8 @@ A backend provides
     lines(method, histograms, frame, T, scale, view=None, occlusion=None) -> Lines | None
         valid correspondence lines at pose T (closest view, or `view`), their contour-location
         distributions; occlusion(center (M, 2), Xc (M, 3)) -> keep mask, or None
-    newton_steps(method, lines, T, i, T_prior=None) -> (T, n_steps)
-        the Tikhonov-damped Newton steps of correspondence iteration i (method.n_update(i) of them)
+    newton_steps(method, lines, T, i) -> (T, n_steps)
+        the Tikhonov-damped Newton steps of correspondence iteration i (optimizer.n_update_iterations)
     confidence(lines) -> float in [0, 1]
         mean inside/outside contrast of the segment probabilities (lines built at the scored pose)
     update_colour_model(method, histograms, frame, T) -> bool
@@ -18,20 +18,6 @@ by a fused version when there is no timing (the compiled one does, without occlu
 rbot.occlusion.OcclusionMap).
 """
 from __future__ import annotations
-
-import numpy as np
-
-from ..geometry import polar_step
-
-
-def mean_pose(total, k: int):
-    """The mean of k poses a few degrees apart from their sum `total` (4x4): translations averaged,
-    the rotation the chordal mean (the mean matrix, within 1e-3 of a rotation, made one by two
-    Newton steps of the polar decomposition, geometry.polar_step; to 1e-12 for poses within 10 deg)."""
-    T = polar_step(total / k, 2)
-    T[3] = (0.0, 0.0, 0.0, 1.0)
-    return T
-
 
 class Backend:
     name = ""
@@ -50,7 +36,7 @@ class Backend:
     def lines(self, method, histograms, frame, T, scale, view=None, occlusion=None):
         raise NotImplementedError
 
-    def newton_steps(self, method, lines, T, i, T_prior=None):
+    def newton_steps(self, method, lines, T, i):
         raise NotImplementedError
 
     def confidence(self, lines) -> float:
@@ -81,37 +67,26 @@ class Backend:
 
         rasterise_depth_numpy(vertices, faces, T, intrinsics, step, out, front_only)
 
-    def correspondence_iteration(self, method, histograms, frame, T, i, occlusion=None, timers=None, T_prior=None):
-        """Lines at the scale of iteration i, then its Newton steps; (T, n_steps). T_prior: the
-        pose the prior (config.prior_rotation / prior_translation) pulls towards."""
+    def correspondence_iteration(self, method, histograms, frame, T, i, occlusion=None, timers=None):
+        """Lines at the scale of iteration i, then its Newton steps; (T, n_steps)."""
         t0 = timers.tic() if timers else 0.0
-        lines = self.lines(method, histograms, frame, T, method.config.scale(i), None, occlusion)
+        lines = self.lines(method, histograms, frame, T, method.config.lines.scale(i), None, occlusion)
         if timers:
             timers.toc("lines", t0)
-        if lines is None or len(lines) < method.config.min_valid_lines:
+        if lines is None or len(lines) < method.config.lines.min_valid_lines:
             return T, 0
         t0 = timers.tic() if timers else 0.0
-        T, n = self.newton_steps(method, lines, T, i, T_prior)
+        T, n = self.newton_steps(method, lines, T, i)
         if timers:
             timers.toc("optimisation", t0)
         return T, n
 
-    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True,
-                   average=0):
+    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
         """The correspondence iterations `iterations` (indices) of one frame from pose T; (T, n_steps).
         fused=False asks for the per-iteration path even where a backend has a fused one (the two
-        agree to round-off). The pose prior, if any, pulls towards the T given here. With average
-        > 1: (T, n_steps, T_last), T the mean of the poses after the last `average` iterations
-        (mean_pose), T_last the pose after the last one."""
+        agree to round-off)."""
         n_steps = 0
-        T_prior = T.copy()
-        iterations = list(iterations)
-        total = np.zeros((4, 4))
-        for q, i in enumerate(iterations):
-            T, n = self.correspondence_iteration(method, histograms, frame, T, i, occlusion, timers, T_prior)
+        for i in iterations:
+            T, n = self.correspondence_iteration(method, histograms, frame, T, i, occlusion, timers)
             n_steps += n
-            if q >= len(iterations) - average:
-                total += T
-        if average > 1:
-            return (mean_pose(total, min(average, len(iterations))) if iterations else T), n_steps, T
         return T, n_steps

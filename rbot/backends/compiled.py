@@ -6,7 +6,7 @@ import numpy as np
 from .. import _kernels
 from ..correspondence import Lines
 from ..occlusion import OcclusionMap
-from .base import Backend, mean_pose
+from .base import Backend
 from .numpy_ref import valid_projection
 
 _NO_DEPTH = np.empty((0, 0))
@@ -33,7 +33,7 @@ class CompiledBackend(Backend):
         if occlusion is None:
             if view is None:
                 view = _kernels.closest_view(method.templates.orientations, T[:3, :3], T[:3, 3])
-            keep = self._all_true(method.config.n_lines)
+            keep = self._all_true(method.config.lines.n_lines)
         else:
             proj, keep = valid_projection(method, T, scale, view, occlusion)
             view = proj.view
@@ -41,15 +41,15 @@ class CompiledBackend(Backend):
 
     def _build(self, method, h, frame, T, scale, view, keep):
         cfg, cam, t = method.config, method.intrinsics, method.templates
-        M = cfg.n_lines
+        M = cfg.lines.n_lines
         points = t.centers64[view, :M]
-        D, nseg = cfg.distribution_length, cfg.n_segments
+        D, nseg = cfg.lines.distribution_length, cfg.lines.n_segments
         buf = (np.empty(M, np.int64), np.empty((M, 2)), np.empty((M, 2)), np.empty(M), np.empty(M),
                np.empty(M), np.empty(M), np.empty((M, D)), np.empty((M, nseg)))
         count = _kernels.build_lines(
             frame, h.posterior_f, h.shift, h.n_bins, points, t.normals64[view, :M], t.fg_distances64[view, :M],
             t.bg_distances64[view, :M], T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, scale, nseg,
-            method.h_f, D, method.var_min, cfg.min_continuous_distance, keep, True, True, *buf)
+            method.h_f, D, method.var_min, cfg.lines.min_continuous_distance, keep, True, True, *buf)
         if count == 0:
             return None
         idx, c, n, k, dr, mean, var, prob, segf = (b[:count] for b in buf)
@@ -62,8 +62,9 @@ class CompiledBackend(Backend):
         cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
         view, count, contrast = _kernels.score_pose(
             frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
-            t.orientations, T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, cfg.n_segments,
-            method.h_f, cfg.distribution_length, method.var_min, cfg.min_continuous_distance, scale, *_occlusion_args(occlusion))
+            t.orientations, T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, cfg.lines.n_lines,
+            cfg.lines.n_segments, method.h_f, cfg.lines.distribution_length, method.var_min,
+            cfg.lines.min_continuous_distance, scale, *_occlusion_args(occlusion))
         return int(view), int(count), (float(min(max(contrast, 0.0), 1.0)) if count > 0 else 0.0)
 
     def score_many(self, method, histograms, frame, Ts, scale):
@@ -71,21 +72,21 @@ class CompiledBackend(Backend):
         contrast, count = np.zeros(len(Ts)), np.zeros(len(Ts), np.int64)
         _kernels.score_poses(
             frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
-            t.orientations, np.ascontiguousarray(Ts, dtype=np.float64), cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines,
-            cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min, cfg.min_continuous_distance, scale,
-            contrast, count)
+            t.orientations, np.ascontiguousarray(Ts, dtype=np.float64), cam.fx, cam.fy, cam.cx, cam.cy,
+            cfg.lines.n_lines, cfg.lines.n_segments, method.h_f, cfg.lines.distribution_length, method.var_min,
+            cfg.lines.min_continuous_distance, scale, contrast, count)
         return np.where(count > 0, np.clip(contrast, 0.0, 1.0), 0.0), count
 
-    def newton_steps(self, method, lines, T, i, T_prior=None):
+    def newton_steps(self, method, lines, T, i):
         cfg, cam = method.config, method.intrinsics
+        opt = cfg.optimizer
         weight = method.line_weights(lines, i)
         idx = np.arange(len(lines))
         return _kernels.newton_updates(
             T, lines.points_body, idx, lines.center, lines.normal, lines.k, lines.delta_r, lines.mean,
             lines.variance, lines.prob, len(lines), weight, cam.fx, cam.fy, cam.cx, cam.cy,
-            method.n_update(i), cfg.n_global_iterations, cfg.learning_rate, cfg.tikhonov_rotation,
-            cfg.tikhonov_translation, cfg.min_valid_lines, T if T_prior is None else np.ascontiguousarray(T_prior),
-            cfg.prior_rotation if T_prior is not None else 0.0, cfg.prior_translation if T_prior is not None else 0.0)
+            opt.n_update_iterations, opt.n_global_iterations, opt.learning_rate, opt.tikhonov_rotation,
+            opt.tikhonov_translation, cfg.lines.min_valid_lines)
 
     def confidence(self, lines) -> float:
         return float(min(max(_kernels.contour_contrast(lines.seg_f, lines.k, lines.delta_r, len(lines)), 0.0), 1.0))
@@ -93,10 +94,10 @@ class CompiledBackend(Backend):
     def update_colour_model(self, method, histograms, frame, T) -> bool:
         cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
         first = h.initialized
-        rate_f = cfg.learning_rate_f if first else 1.0
-        rate_b = cfg.learning_rate_b if first else 1.0
+        rate_f = cfg.histograms.learning_rate_f if first else 1.0
+        rate_b = cfg.histograms.learning_rate_b if first else 1.0
         view = _kernels.closest_view(t.orientations, T[:3, :3], T[:3, 3])
-        M = cfg.n_lines
+        M = cfg.lines.n_lines
         size = h.n_bins**3
         if self._counts is None or len(self._counts[0]) != size:
             self._counts = (np.zeros(size), np.zeros(size), np.zeros(size, np.int64))
@@ -104,7 +105,7 @@ class CompiledBackend(Backend):
         n_touched = _kernels.histogram_counts(
             frame, h.shift, h.n_bins, t.centers64[view, :M], t.normals64[view, :M], t.fg_distances64[view, :M],
             t.bg_distances64[view, :M], T[:3, :3], T[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy,
-            cfg.unconsidered_line_length, cfg.considered_line_length, counts_f, counts_b, touched)
+            cfg.histograms.unconsidered_line_length, cfg.histograms.considered_line_length, counts_f, counts_b, touched)
         if first and rate_f == rate_b:
             ok, h.scale = _kernels.update_histograms_sparse(h.raw_fg, h.raw_bg, h.posterior_f, counts_f, counts_b,
                                                             touched, n_touched, rate_f, h.scale)
@@ -123,22 +124,20 @@ class CompiledBackend(Backend):
         _kernels.rasterise_depth(vertices, faces, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),
                                  cam.fx, cam.fy, cam.cx, cam.cy, int(step), out, bool(front_only))
 
-    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True,
-                   average=0):
+    def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
         """One fused compiled call for a contiguous range of iterations when there is no timing and
         no occlusion, or occlusion by a depth image (rbot.occlusion.OcclusionMap)."""
         if (not fused or (occlusion is not None and not isinstance(occlusion, OcclusionMap))
                 or (timers is not None and timers.enabled)
                 or not isinstance(iterations, range) or iterations.step != 1 or iterations.start < 0):
-            return super().iterations(method, histograms, frame, T, iterations, occlusion, timers, average=average)
+            return super().iterations(method, histograms, frame, T, iterations, occlusion, timers)
         cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
-        T, n, T_last = _kernels.track_iterations(
+        lines, opt = cfg.lines, cfg.optimizer
+        T, n = _kernels.track_iterations(
             frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
-            t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, cfg.n_lines, method.scales,
-            iterations.stop, cfg.n_segments, method.h_f, cfg.distribution_length, method.var_min,
-            cfg.min_continuous_distance, method.sds, cfg.n_update_iterations, cfg.n_global_iterations,
-            cfg.learning_rate, cfg.tikhonov_rotation, cfg.tikhonov_translation, cfg.min_valid_lines, iterations.start,
-            *_occlusion_args(occlusion), cfg.prior_rotation, cfg.prior_translation, int(average), method.global_from)
-        if average > 1:
-            return (mean_pose(T, 1), int(n), T_last) if len(iterations) else (T, int(n), T)
+            t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, lines.n_lines, method.scales,
+            iterations.stop, lines.n_segments, method.h_f, lines.distribution_length, method.var_min,
+            lines.min_continuous_distance, method.sds, opt.n_update_iterations, opt.n_global_iterations,
+            opt.learning_rate, opt.tikhonov_rotation, opt.tikhonov_translation, lines.min_valid_lines, iterations.start,
+            *_occlusion_args(occlusion))
         return T, int(n)

@@ -5,7 +5,7 @@ import numpy as np
 
 from ..correspondence import Lines, distributions, line_pixels, moments, segment_probabilities
 from ..method import Projection
-from ..optimizer import apply_update, local_derivative, newton_step, pose_prior, residuals_and_jacobian
+from ..optimizer import apply_update, local_derivative, newton_step, residuals_and_jacobian
 from .base import Backend
 
 
@@ -14,10 +14,10 @@ def valid_projection(method, T, scale, view=None, occlusion=None):
     normal, fg/bg distances of at least min_continuous_distance segments, centre inside the image,
     and not covered by another body (occlusion)."""
     cfg, cam = method.config, method.intrinsics
-    proj = Projection(method.templates, T, cfg.n_lines, cam, view)
+    proj = Projection(method.templates, T, cfg.lines.n_lines, cam, view)
     ok = proj.ok.copy()
     z = np.where(ok, proj.z, 1.0)
-    ok &= np.minimum(proj.d_f, proj.d_b) * cam.fx / (z * scale) >= cfg.min_continuous_distance
+    ok &= np.minimum(proj.d_f, proj.d_b) * cam.fx / (z * scale) >= cfg.lines.min_continuous_distance
     c = proj.center
     cu, cv = np.floor(c[:, 0] + 0.5), np.floor(c[:, 1] + 0.5)
     ok &= (cu >= 0) & (cu < cam.width) & (cv >= 0) & (cv < cam.height)
@@ -38,7 +38,7 @@ class NumpyBackend(Backend):
             return None
         c = proj.center
         W, H = cam.width, cam.height
-        nseg = cfg.n_segments
+        nseg = cfg.lines.n_segments
         u, v, k, delta_r = line_pixels(c[sel], proj.normal[sel], scale, nseg)
         inside = ((u.min(axis=1) >= 0) & (u.max(axis=1) < W) & (v.min(axis=1) >= 0) & (v.max(axis=1) < H))
         if not inside.all():
@@ -49,33 +49,28 @@ class NumpyBackend(Backend):
         pf = histograms.posterior(pix)
         np.clip(pf, 1e-4, 1.0 - 1e-4, out=pf)
         seg_f = segment_probabilities(pf, scale, nseg)
-        logp = distributions(seg_f, method.h_f, cfg.distribution_length)
+        logp = distributions(seg_f, method.h_f, cfg.lines.distribution_length)
         mean, var = moments(logp, method.var_min)
         return Lines(points_body=proj.points[sel], center=c[sel], normal=proj.normal[sel], k=k, delta_r=delta_r,
                      mean=mean, variance=var, prob=np.exp(logp), seg_f=seg_f, scale=scale)
 
-    def newton_steps(self, method, lines, T, i, T_prior=None):
+    def newton_steps(self, method, lines, T, i):
         cfg, cam = method.config, method.intrinsics
-        prior = T_prior is not None and (cfg.prior_rotation > 0 or cfg.prior_translation > 0)
         weight = method.line_weights(lines, i)
         n = 0
-        for j in range(method.n_update(i)):
+        for j in range(cfg.optimizer.n_update_iterations):
             delta, J = residuals_and_jacobian(lines, T, cam.fx, cam.fy, cam.cx, cam.cy)
-            if j < cfg.n_global_iterations:
+            if j < cfg.optimizer.n_global_iterations:
                 dl = (lines.mean - delta) / lines.variance
                 keep = np.ones(len(delta), dtype=bool)
             else:
-                dl, keep = local_derivative(lines, delta, cfg.learning_rate)
-            if keep.sum() < cfg.min_valid_lines:
+                dl, keep = local_derivative(lines, delta, cfg.optimizer.learning_rate)
+            if keep.sum() < cfg.lines.min_valid_lines:
                 continue
             w_h = np.where(keep, weight / lines.variance, 0.0)
             g = J.T @ (weight * dl)
             H = -(J.T * w_h) @ J
-            if prior:
-                g_p, lam = pose_prior(T, T_prior, cfg.prior_rotation, cfg.prior_translation)
-                g = g + g_p
-                H = H - np.diag(lam)
-            theta = newton_step(g, H, cfg.tikhonov_rotation, cfg.tikhonov_translation)
+            theta = newton_step(g, H, cfg.optimizer.tikhonov_rotation, cfg.optimizer.tikhonov_translation)
             if theta is None:
                 continue
             T_new = apply_update(T, theta)
@@ -98,11 +93,11 @@ class NumpyBackend(Backend):
 
     def update_colour_model(self, method, histograms, frame, T) -> bool:
         cfg, cam = method.config, method.intrinsics
-        lu, lc = cfg.unconsidered_line_length, cfg.considered_line_length
+        lu, lc = cfg.histograms.unconsidered_line_length, cfg.histograms.considered_line_length
         h = histograms
-        rate_f = cfg.learning_rate_f if h.initialized else 1.0
-        rate_b = cfg.learning_rate_b if h.initialized else 1.0
-        proj = Projection(method.templates, T, cfg.n_lines, cam)
+        rate_f = cfg.histograms.learning_rate_f if h.initialized else 1.0
+        rate_b = cfg.histograms.learning_rate_b if h.initialized else 1.0
+        proj = Projection(method.templates, T, cfg.lines.n_lines, cam)
         ok = proj.ok
         if not ok.any():
             return False

@@ -16,7 +16,7 @@ class TrackerFactory:
 
         self.preset, self.progress, self.mesh_unit = preset, progress, mesh_unit
         self.template_config = template_config or TemplateConfig()
-        self.config = PRESETS[preset](**overrides) if preset != "static" else None  # validated before any work
+        self.config = PRESETS[preset](overrides) if preset != "static" else None  # validated before any work
         self._cache = {}
 
     def __getstate__(self):
@@ -26,11 +26,10 @@ class TrackerFactory:
         self.__dict__.update(state, _cache={})
 
     def templates_of(self, ds, path, name):
-        from ..body import Body
         from ..templates import cached_templates
 
         if path not in self._cache:
-            b = Body.from_file(path, self.mesh_unit if self.mesh_unit is not None else ds.mesh_unit, name=name)
+            b = dataset_body(path, self.mesh_unit if self.mesh_unit is not None else ds.mesh_unit, name)
             self._cache[path] = (b, cached_templates(b, self.template_config, progress=self.progress))
         return self._cache[path]
 
@@ -48,10 +47,24 @@ class TrackerFactory:
         return Tracker(t, ds.camera_of(obj, variant), self.config)
 
 
+def dataset_body(path, unit, name):
+    """Body.from_file for a dataset's mesh; a unit hint names the option of rbot evaluate and rbot
+    study (--mesh-unit), not rbot track's --unit."""
+    from ..body import Body
+    from ..errors import MeshError
+
+    try:
+        return Body.from_file(path, unit, name=name)
+    except MeshError as e:
+        if "--unit " not in str(e):
+            raise
+        raise MeshError(str(e).replace("--unit ", "--mesh-unit ")) from None
+
+
 def make_tracker_factory(preset: str, progress: bool = False, mesh_unit=None, template_config=None, **overrides):
     """TrackerFactory: factory(dataset, object, variant) -> tracker; mesh_unit: unit of the dataset's
-    meshes (default: the format's, millimetres); overrides are TrackerConfig fields (e.g.
-    motion_prediction=True)."""
+    meshes (default: the format's, millimetres); overrides are TrackerConfig parameters by dotted name
+    (e.g. **{"motion.prediction": True})."""
     return TrackerFactory(preset, progress, mesh_unit, template_config, **overrides)
 
 
@@ -76,8 +89,9 @@ def add_parser(sub):
                    help="what rbot track uses by default (rbot.config.TRACK_DEFAULTS): prediction, recovery, "
                         "normalised confidence, 16 bins, the wide basin for fast frames, the restart of doubtful "
                         "frames and the search of other rotations every 5th doubtful frame")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="any TrackerConfig field, e.g. --set n_bins=16 --set normalised_confidence=true (repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="any TrackerConfig parameter by section and field, e.g. --set histograms.n_bins=16 "
+                        "--set confidence.normalised=true (repeatable; docs/parameters.md)")
     p.add_argument("--strips", action="store_true",
                    help="also write an overlay strip (8 frames with the estimated contour) per run")
     p.add_argument("--no-resets", action="store_true",
@@ -99,26 +113,32 @@ def add_parser(sub):
 
 
 def parse_settings(items) -> dict:
-    """{'n_bins': 16, 'normalised_confidence': True} from ['n_bins=16', 'normalised_confidence=true']:
-    values as JSON (numbers, true/false, lists), validated by TrackerConfig."""
+    """{'histograms.n_bins': 16, 'confidence.normalised': True} from ['histograms.n_bins=16',
+    'confidence.normalised=true']: values as JSON (numbers, true/false, lists), validated by
+    TrackerConfig; a name of rbot 0.1's flat layout is refused with its new name."""
     import json
-    from dataclasses import fields
 
     from ..config import TrackerConfig
     from ..errors import InputError
 
-    names = {f.name for f in fields(TrackerConfig)}
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
-        if not sep or name not in names:
-            raise InputError(f"--set {item!r}: expected FIELD=VALUE with a TrackerConfig field ({', '.join(sorted(names))})")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--set {item!r}: expected SECTION.FIELD=VALUE, e.g. --set histograms.n_bins=16")
+        try:
+            TrackerConfig().value(name)
+        except InputError as e:
+            raise InputError(f"--set {item!r}: {str(e).split(': ', 1)[1]}") from None
         try:
             v = json.loads(value.strip().lower() if value.strip().lower() in ("true", "false") else value)
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, ValueError):
             raise InputError(f"--set {item!r}: {value!r} is not a number, true/false or a JSON list") from None
+        if name in out:
+            raise InputError(f"--set {name} is given twice ({out[name]!r} and {v!r}): give it once")
         out[name] = tuple(v) if isinstance(v, list) else v
-    TrackerConfig(**out)  # refuse bad values before any work
+    TrackerConfig().with_values(out)  # refuse bad values before any work
     return out
 
 
@@ -127,6 +147,7 @@ def parse_symmetry(items) -> dict:
     body-frame symmetry axis (x, y, z or 'ax,ay,az'), a point on it in metres (after '@'; default
     the origin) and the order of the symmetry (after ':'; default 0: any angle about the axis; N:
     multiples of 360 / N deg, e.g. schauma=z:2), for rbot.bench.metrics.symmetric_pose_errors."""
+    from ..bench.metrics import MAX_SYMMETRY_ORDER, unit_axis
     from ..errors import InputError
 
     out = {}
@@ -147,8 +168,23 @@ def parse_symmetry(items) -> dict:
             raise InputError(f"--symmetry {item!r}: expected OBJECT=AXIS[@X,Y,Z][:N] with AXIS x, y, z or three "
                              "numbers, a point on the axis in body-frame metres and N >= 2 for a symmetry of "
                              "order N (every 360 / N deg; none: any angle), e.g. mug=z@-0.02465,0,0 or schauma=z:2")
-        out[name] = (a, c, n)
+        if n > MAX_SYMMETRY_ORDER:
+            raise InputError(f"--symmetry {item!r}: order {n} is above {MAX_SYMMETRY_ORDER} (a turn of 1 deg); a "
+                             f"body this close to one of revolution is one: drop ':{order}' (any angle)")
+        out[name] = (tuple(float(v) for v in unit_axis(a, f"--symmetry {item!r}: the axis")), c, n)
     return out
+
+
+def check_symmetry_bodies(symmetry: dict, datasets, mesh_unit=None) -> None:
+    """Refuse, before any run, a --symmetry axis that misses its object (rbot.bench.metrics.check_symmetry
+    with the body's diameter), for every dataset that holds the object."""
+    from ..bench.metrics import check_symmetry
+
+    for ds in datasets:
+        for obj, (axis, point, order) in symmetry.items():
+            if obj in ds.objects:
+                b = dataset_body(ds.mesh_path(obj), mesh_unit if mesh_unit is not None else ds.mesh_unit, obj)
+                check_symmetry(axis, point, order, b.diameter, f"--symmetry {obj}")
 
 
 class ScorerFactory:
@@ -159,9 +195,8 @@ class ScorerFactory:
 
     def __call__(self, ds, obj):
         from ..bench.metrics import Scorer
-        from ..body import Body
 
-        b = Body.from_file(ds.mesh_path(obj), self.mesh_unit if self.mesh_unit is not None else ds.mesh_unit, name=obj)
+        b = dataset_body(ds.mesh_path(obj), self.mesh_unit if self.mesh_unit is not None else ds.mesh_unit, obj)
         sym = self.symmetry.get(obj)  # an axis (3,), or (axis, point on it[, order]) as parse_symmetry gives
         if sym is None or not hasattr(sym[0], "__len__"):  # a bare axis
             sym = (sym, None, 0)
@@ -198,18 +233,20 @@ def run(args) -> int:
 
     overrides = dict(TRACK_DEFAULTS) if args.track_defaults else {}
     if args.prediction:
-        overrides["motion_prediction"] = True
+        overrides["motion.prediction"] = True
     if args.recovery:
-        overrides["recovery"] = True
+        overrides["recovery.enabled"] = True
     overrides.update(parse_settings(args.set))
     if overrides and args.preset == "static":
         raise InputError("--prediction / --recovery need a real tracker preset, not 'static'")
-    label = f"{args.preset}, step {args.frame_step}" + "".join(f", {k}" if v is True else f", {k}={v}" for k, v in overrides.items())
+    label = f"{args.preset}, step {args.frame_step}" + "".join(
+        f", {k}" if v is True else f", {k}={v}" for k, v in overrides.items())
     label += ", no resets" if args.no_resets else ", RBOT protocol"
     symmetry = parse_symmetry(args.symmetry)
     unknown = sorted(set(symmetry) - {o for o, _ in pairs})
     if unknown:
         raise InputError(f"--symmetry names objects that are not evaluated: {unknown}")
+    check_symmetry_bodies(symmetry, [ds], args.mesh_unit)
     factory = make_tracker_factory(args.preset, progress=not args.quiet, mesh_unit=args.mesh_unit, **overrides)
     scorer = None if args.no_scores else make_scorer_factory(args.mesh_unit, symmetry)
     res = evaluate(factory, ds, sorted({o for o, _ in pairs}), variants, args.frame_step, out_dir=out,

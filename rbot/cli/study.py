@@ -8,13 +8,13 @@ from pathlib import Path
 def add_parser(sub):
     p = sub.add_parser("study", help="a parameter study: a grid of TrackerConfig values x datasets (resumable)")
     p.add_argument("roots", nargs="+", help="datasets (RBOT, BCOT or BOP layout)")
-    p.add_argument("--grid", action="append", default=[], metavar="FIELD=V1,V2,...",
-                   help="a TrackerConfig field and its values (repeatable: the study runs every combination); "
-                        "values as JSON, a list for tuple fields: --grid 'scales=[[5,2,2,1],[6,4,2,1]]'")
+    p.add_argument("--grid", action="append", default=[], metavar="SECTION.FIELD=V1,V2,...",
+                   help="a TrackerConfig parameter and its values (repeatable: the study runs every combination); "
+                        "values as JSON, a list for tuple fields: --grid 'lines.scales=[[5,2,2,1],[6,4,2,1]]'")
     p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg"])
     p.add_argument("--track-defaults", action="store_true", help="start every configuration from rbot track's defaults")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="a TrackerConfig field fixed for the whole study (repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="a TrackerConfig parameter fixed for the whole study (repeatable)")
     p.add_argument("--protocol", nargs="+", default=["rbot"], choices=["rbot", "no-resets"],
                    help="RBOT protocol (resets to the truth after a failure), no resets, or both")
     p.add_argument("--objects", nargs="+", default=None)
@@ -33,7 +33,7 @@ def add_parser(sub):
 
 
 def parse_grid(items) -> dict:
-    """{'n_bins': [16, 32]} from ['n_bins=16,32']; a value list in JSON ('scales=[[5,2],[4,1]]') is
+    """{'histograms.n_bins': [16, 32]} from ['histograms.n_bins=16,32']; a value list in JSON ('scales=[[5,2],[4,1]]') is
     taken as the list of values. Field names and values are checked by the caller."""
     from ..errors import InputError
 
@@ -42,7 +42,7 @@ def parse_grid(items) -> dict:
         name, sep, text = item.partition("=")
         name, text = name.strip(), text.strip()
         if not sep or not name or not text:
-            raise InputError(f"--grid {item!r}: expected FIELD=V1,V2,... (e.g. n_bins=16,32)")
+            raise InputError(f"--grid {item!r}: expected SECTION.FIELD=V1,V2,... (e.g. histograms.n_bins=16,32)")
         if name in axes:
             raise InputError(f"--grid names {name} twice; give all its values in one --grid")
         try:
@@ -60,20 +60,19 @@ def parse_grid(items) -> dict:
 
 
 def run(args) -> int:
-    from dataclasses import fields
-
     from ..bench.parallel import check_execution
     from ..bench.study import run_study
     from ..config import PRESETS, TRACK_DEFAULTS, TrackerConfig
     from ..errors import InputError
-    from .evaluate import ScorerFactory, TrackerFactory, parse_settings, parse_symmetry
+    from .evaluate import ScorerFactory, TrackerFactory, check_symmetry_bodies, parse_settings, parse_symmetry
 
     check_execution(args.workers, args.scheduler)
     axes = parse_grid(args.grid)
-    known = {f.name for f in fields(TrackerConfig)}
-    unknown = sorted(set(axes) - known)
-    if unknown:
-        raise InputError(f"--grid names unknown TrackerConfig fields {unknown}")
+    for name in axes:
+        try:
+            TrackerConfig().value(name)
+        except InputError as e:
+            raise InputError(f"--grid {name}: {str(e).split(': ', 1)[1]}") from None
     base = dict(TRACK_DEFAULTS) if args.track_defaults else {}
     base.update(parse_settings(args.set))
     if args.mesh_unit is not None:
@@ -83,11 +82,19 @@ def run(args) -> int:
 
     def check_config(overrides):
         try:
-            PRESETS[args.preset](**overrides)
+            PRESETS[args.preset](overrides)
         except InputError as e:
             raise InputError(f"configuration {overrides}: {e}") from None
 
+    both = sorted(set(axes) & {item.partition("=")[0].strip() for item in args.set})
+    if both:
+        raise InputError(f"{', '.join(both)} given both in --grid and in --set: the grid's values would replace the "
+                         "--set value; give each field in one of them")
     symmetry = parse_symmetry(args.symmetry)
+    if symmetry:
+        from ..bench.dataset import open_dataset
+
+        check_symmetry_bodies(symmetry, [open_dataset(r) for r in args.roots], args.mesh_unit)
     scorer = ScorerFactory(args.mesh_unit, symmetry) if symmetry else None
     out = args.out or str(Path(args.roots[0]) / "study")
     done = run_study(out, args.roots, axes, lambda ov: TrackerFactory(args.preset, mesh_unit=args.mesh_unit, **ov),

@@ -38,10 +38,9 @@ def add_parser(sub):
     p.add_argument("--plain", action="store_true",
                    help="the preset as published: no prediction, no recovery, absolute confidence, the preset's "
                         "histogram bins (default: rbot's measured best, see docs/results.md)")
-    p.add_argument("--global-search", action="store_true",
-                   help="experimental: when the local search fails, look for the body anywhere in the image")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="any TrackerConfig field on top of the above, e.g. --set global_only_last=1 (repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="any TrackerConfig parameter on top of the above, by section and field, e.g. "
+                        "--set lines.n_lines=100 (repeatable; docs/parameters.md)")
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--n-divides", type=int, default=4, help="template views: 10 * 4^n + 2 (cached on disk)")
     p.add_argument("--quiet", action="store_true")
@@ -51,17 +50,20 @@ def add_parser(sub):
 MAX_CORRECTION_FRAMES = 120  # frames kept for late corrections at most (~1 MB each at 640 x 512)
 
 
-def read_detections(path) -> dict:
+def read_detections(path, intrinsics=None) -> dict:
     """{available_at: [detection, ...]} from a JSON-lines file of {"frame": i, "T_camera_body": 4x4}
-    or {"frame": i, "box": [x, y, w, h]} (optional "available_at": j >= i); every line checked."""
+    or {"frame": i, "box": [x, y, w, h]} (optional "available_at": j >= i); every line checked: a
+    pose as every pose that enters the tracker (rbot.corrections.check_entering_pose), a box as
+    Tracker.initialize checks it in the image of `intrinsics` (when given)."""
     import json
 
+    from ..corrections import check_entering_pose
     from ..errors import InputError
-    from ..geometry import check_pose
     from ..io import read_text
+    from ..pose_search import check_box
 
     out = {}
-    for n, line in enumerate(read_text(path, "detections file").splitlines(), 1):
+    for n, line in enumerate(read_text(path, "detections").splitlines(), 1):
         if not line.strip():
             continue
         where = f"{path} line {n}"
@@ -69,7 +71,8 @@ def read_detections(path) -> dict:
             d = json.loads(line)
         except json.JSONDecodeError as e:
             raise InputError(f"{where}: not JSON ({e.msg})") from None
-        if not isinstance(d, dict) or not isinstance(d.get("frame"), int) or isinstance(d.get("frame"), bool) or d["frame"] < 0:
+        if (not isinstance(d, dict) or not isinstance(d.get("frame"), int) or isinstance(d.get("frame"), bool)
+                or d["frame"] < 0):
             raise InputError(f"{where}: needs \"frame\": a frame number >= 0")
         at = d.get("available_at", d["frame"])
         if isinstance(at, bool) or not isinstance(at, int) or at < d["frame"]:
@@ -77,12 +80,21 @@ def read_detections(path) -> dict:
         if ("T_camera_body" in d) == ("box" in d):
             raise InputError(f"{where}: give either \"T_camera_body\" (4x4, metres) or \"box\" ([x, y, w, h] px)")
         if "T_camera_body" in d:
-            det = ("pose", d["frame"], check_pose(d["T_camera_body"], f"{where} T_camera_body"))
+            det = ("pose", d["frame"], check_entering_pose(d["T_camera_body"], f"{where} T_camera_body",
+                                                           "write the file's translations in metres"))
         else:
             b = d["box"]
             if not isinstance(b, list) or len(b) != 4:
                 raise InputError(f"{where}: \"box\" must be [x, y, w, h] in pixels")
-            det = ("box", d["frame"], _parse_box(b))
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in b):
+                raise InputError(f"{where}: \"box\" {b} must hold four numbers (x, y, w, h in pixels)")
+            box = tuple(float(v) for v in b)
+            if intrinsics is not None:
+                try:
+                    box = check_box(box, intrinsics)
+                except InputError as e:
+                    raise InputError(f"{where}: {e}") from None
+            det = ("box", d["frame"], box)
         out.setdefault(at, []).append(det)
     return out
 
@@ -182,7 +194,6 @@ def run(args) -> int:
     if args.detections is not None:
         if len(args.mesh) != 1:
             raise InputError("--detections feeds one body: give one --mesh")
-        detections = read_detections(args.detections)
     if args.source is None and args.camera_index is None:
         raise InputError("give a video file or image folder, or --camera-index N")
     if args.source is not None and args.camera_index is not None:
@@ -202,22 +213,20 @@ def run(args) -> int:
         if overlay.resolve() == log_path.resolve():
             raise InputError("--overlay cannot be the pose log")
     cam = read_camera_file(args.camera)
+    if args.detections is not None:  # its boxes checked in the camera's image
+        detections = read_detections(args.detections, cam)
     poses = [read_pose_file(p, args.pose_unit) for p in args.init_pose] if box is None else None
     names = unique_names(args.mesh)
     bodies = [Body.from_file(m, args.unit, name=n) for m, n in zip(args.mesh, names)]
     overrides = {} if args.plain else dict(TRACK_DEFAULTS)
     if args.no_prediction:
-        overrides["motion_prediction"] = False
+        overrides["motion.prediction"] = False
     if args.no_recovery:
-        overrides["recovery"] = False
-    if args.global_search:
-        if not overrides.get("recovery"):
-            raise InputError("--global-search needs recovery (drop --no-recovery / --plain)")
-        overrides["global_search"] = True
+        overrides["recovery.enabled"] = False
     delays = [at - det[1] for at, dets in detections.items() for det in dets if det[0] == "pose"]
     if delays:  # keep the frames a late correction may need to re-track from (rbot.corrections)
-        overrides["correction_frames"] = min(max(delays) + 1, MAX_CORRECTION_FRAMES)
-    cfg = PRESETS[args.preset](**{**overrides, **settings})
+        overrides["corrections.kept_frames"] = min(max(delays) + 1, MAX_CORRECTION_FRAMES)
+    cfg = PRESETS[args.preset]({**overrides, **settings})
     tcfg = TemplateConfig(n_divides=args.n_divides)
     source = FrameSource(args.source, args.camera_index)
 
@@ -295,6 +304,13 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
+    late = sorted((det[1], at) for at, dets in detections.items() if at >= n for det in dets)
+    if late:
+        import sys
+
+        print(f"rbot track: warning: {len(late)} detections arrive after the last frame tracked ({n - 1}) and were "
+              "not applied: " + ", ".join(f"frame {k}" + (f" (arriving at {at})" if at != k else "") for k, at in late),
+              file=sys.stderr)
     print(f"tracked {n} frames of {source.name}: {1000 * t_track / max(n, 1):.2f} ms/frame; poses in "
           f"{log_path}" + (f", overlay {args.overlay}" if args.overlay else ""))
     return 0
