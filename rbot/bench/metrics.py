@@ -55,6 +55,55 @@ def opt_auc(errors_m, diameter_m: float) -> float:
     return float(20.0 * success.mean())
 
 
+#: The largest symmetry order taken: a turn of 1 deg (a higher order is a body of revolution, order 0).
+MAX_SYMMETRY_ORDER = 360
+
+
+def unit_axis(axis, name: str = "symmetry axis") -> np.ndarray:
+    """The direction of `axis` (3 finite numbers, not all zero) as a unit vector; scaled by its
+    largest component first, so that 1e-200 or 1e300 components are normalised exactly."""
+    from ..errors import InputError
+
+    try:
+        a = np.asarray(axis, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be 3 numbers (a direction in the body frame), got {axis!r}") from None
+    m = float(np.abs(a).max()) if np.isfinite(a).all() else 0.0
+    if not m > 0:
+        raise InputError(f"{name} {a.tolist()} has no direction (zero, NaN or infinite): give 3 finite numbers, "
+                         "not all zero, e.g. 0,0,1")
+    a = a / m
+    return a / np.linalg.norm(a)
+
+
+def check_symmetry(axis, point=None, order: int = 0, diameter: float | None = None, name: str = "symmetry"):
+    """(unit axis, point (3,) or None, order) checked: the axis a direction (unit_axis), the order 0
+    (any angle) or 2..MAX_SYMMETRY_ORDER, the point finite and, with the body's diameter (its
+    bounding sphere about the origin), the axis through that point passing through the body."""
+    from ..errors import InputError
+
+    a = unit_axis(axis, f"{name} axis")
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0 or order == 1 \
+            or order > MAX_SYMMETRY_ORDER:
+        raise InputError(f"{name} order must be 0 (any angle) or an integer in 2..{MAX_SYMMETRY_ORDER} (every 360 / N "
+                         f"deg), got {order!r}")
+    if point is None:
+        return a, None, int(order)
+    try:
+        c = np.asarray(point, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} point must be 3 numbers (body-frame metres), got {point!r}") from None
+    if not np.isfinite(c).all():
+        raise InputError(f"{name} point {c.tolist()} must be finite (body-frame metres)")
+    if diameter is not None:
+        off = float(np.linalg.norm(c - (c @ a) * a))  # the axis line's distance from the body origin
+        if not off <= 0.5 * float(diameter):
+            raise InputError(f"{name} axis through {c.tolist()} m misses the body: it passes {off:.3g} m from the "
+                             f"body origin, outside its bounding sphere of radius {0.5 * float(diameter):.3g} m; give "
+                             "the point in body-frame metres (the mesh after its unit is applied)")
+    return a, c, int(order)
+
+
 def symmetric_rotation_error_deg(R_est: np.ndarray, R_gt: np.ndarray, axis: np.ndarray) -> float:
     """Rotation error that ignores rotations about a body-frame symmetry axis (unit (3,)): the angle
     between the axis as the two rotations place it, in degrees (what a silhouette can show)."""
@@ -182,9 +231,11 @@ class Scorer:
 
         v = np.asarray(vertices, dtype=np.float64)
         self.diameter = float(diameter)
-        self.symmetry_axis = None if symmetry_axis is None else np.asarray(symmetry_axis, dtype=np.float64)
-        self.symmetry_point = None if symmetry_point is None else np.asarray(symmetry_point, dtype=np.float64)
-        self.symmetry_order = int(symmetry_order)
+        self.symmetry_axis = self.symmetry_point = None
+        self.symmetry_order = 0
+        if symmetry_axis is not None:
+            self.symmetry_axis, self.symmetry_point, self.symmetry_order = check_symmetry(
+                symmetry_axis, symmetry_point, symmetry_order, self.diameter)
         step = max(1, len(v) // max_vertices)
         self.points = v[::step]
         self.ray = trimesh.Trimesh(v, np.asarray(faces), process=False).ray  # embree through trimesh

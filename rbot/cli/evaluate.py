@@ -171,7 +171,8 @@ def parse_symmetry(items) -> dict:
         if n > MAX_SYMMETRY_ORDER:
             raise InputError(f"--symmetry {item!r}: order {n} is above {MAX_SYMMETRY_ORDER} (a turn of 1 deg); a "
                              f"body this close to one of revolution is one: drop ':{order}' (any angle)")
-        out[name] = (tuple(float(v) for v in unit_axis(a, f"--symmetry {item!r}: the axis")), c, n)
+        unit_axis(a, f"--symmetry {item!r}: the axis")  # a direction (the Scorer normalises it)
+        out[name] = (a, c, n)
     return out
 
 
