@@ -37,3 +37,32 @@ def unique_names(paths) -> list[str]:
     if len(set(names)) != len(names):  # a suffixed name equal to another file's stem
         names = [f"{n}_{k}" for k, n in enumerate(names)]
     return names
+
+
+def refuse_inputs_at_outputs(inputs, outputs, fix: str) -> None:
+    """Refuse when a file the command will write (`outputs`) is one of the `inputs` under any name
+    (the same path, a symbolic or a hard link): an output folder may hold the inputs, but the
+    command must never replace one. The inputs are read into memory before anything is written."""
+    import os
+
+    from ..errors import InputError
+
+    ids = {}
+    for inp in inputs:
+        try:
+            st = os.stat(inp)
+        except (OSError, ValueError, TypeError):
+            continue  # a missing input is its reader's error
+        ids[(st.st_dev, st.st_ino)] = inp
+    if not ids:
+        return
+    for out in outputs:
+        try:
+            st = os.stat(out)
+        except (OSError, ValueError):
+            continue
+        inp = ids.get((st.st_dev, st.st_ino))
+        if inp is not None:
+            same = "" if os.path.abspath(out) == os.path.abspath(inp) else f" (the same file as {out})"
+            raise InputError(f"input {inp} is where this command writes {out}{same}; it would be replaced: "
+                             f"{fix}")

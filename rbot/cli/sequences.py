@@ -1,10 +1,11 @@
 """`rbot render-sequence` (RBOT-style sequences with ground truth) and `rbot demo`."""
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
-from .common import BUNDLED, centred_body, unique_names
+from .common import BUNDLED, centred_body, refuse_inputs_at_outputs, unique_names
 from .evaluate import make_tracker_factory
 
 
@@ -32,6 +33,28 @@ def add_render_sequence_parser(sub):
     p.set_defaults(func=render_sequence)
 
 
+def sequence_outputs(root, names, variants, n_frames: int):
+    """The files rbot.bench.sequence.write_sequence writes under `root` for bodies `names` (of the
+    frames, those already there: the others cannot be an input)."""
+    from ..bench.dataset import OCCLUDER_NAME
+
+    root = Path(root)
+    yield from (root / n for n in ("poses_first.txt", "poses_second.txt", "camera_calibration.txt",
+                                   f"{OCCLUDER_NAME}.obj"))
+
+    def written(name: str) -> bool:  # VARIANT0012.png of a frame below n_frames
+        return name.endswith(".png") and any(name.startswith(v) and name[len(v):-4].isdigit()
+                                             and int(name[len(v):-4]) < n_frames for v in variants)
+
+    for name in names:
+        yield root / name / f"{name}.obj"
+        try:  # the frames already there that a run may write over
+            with os.scandir(root / name / "frames") as it:
+                yield from (Path(e.path) for e in it if written(e.name))
+        except OSError:
+            pass
+
+
 def render_sequence(args) -> int:
     from ..bench.dataset import VARIANTS
     from ..bench.parallel import check_execution
@@ -49,6 +72,9 @@ def render_sequence(args) -> int:
 
     paths = args.mesh or [str(p) for p in sorted(BUNDLED.glob("*.obj"))]
     check_output_dir(args.root, inputs=paths + [args.occluder], what="sequence folder")
+    refuse_inputs_at_outputs(paths + [args.occluder],
+                             sequence_outputs(args.root, unique_names(paths), variants, args.frames),
+                             f"copy it outside {args.root} and pass the copy, or choose another sequence folder")
     unit = args.unit if args.mesh else "m"
     bodies = {}
     for path, name in zip(paths, unique_names(paths)):
@@ -99,6 +125,10 @@ def demo(args) -> int:
     for name in ("overlay.mp4", "overlay_strip.png", "sequence"):
         if (out / name).exists() and ((out / name).is_dir() != (name == "sequence")):
             raise InputError(f"{out / name} exists and is not what the demo writes there; choose another --out")
+    refuse_inputs_at_outputs([args.mesh, BUNDLED / "lbracket.obj"],
+                             [*sequence_outputs(out / "sequence", [Path(args.mesh).stem], ("a_regular",), args.frames),
+                              out / "overlay.mp4", out / "overlay_strip.png"],
+                             f"copy it outside {out} and pass the copy, or choose another --out")
     body = centred_body(args.mesh, args.unit, True)
     occluder = centred_body(BUNDLED / "lbracket.obj", "m", True)
     print(f"[demo] rendering {args.frames} frames of {body.name} (RBOT-style motion) into {out / 'sequence'}")
