@@ -1,7 +1,8 @@
-"""Where the runs of an evaluation (or the objects of a rendered dataset) execute: in this process, in worker processes on this machine
-(`workers=N`, concurrent.futures with spawned processes), or on a Dask distributed cluster
-(`scheduler="tcp://host:8786"`). Every run is independent (its own tracker, its own frames), so the
-results are the same as the serial run's, pose for pose; only the measured times differ.
+"""Where the runs of an evaluation (or the objects of a rendered dataset) execute: in this process,
+in worker processes on this machine (`workers=N`, concurrent.futures with spawned processes), or on
+a Dask distributed cluster (`scheduler="tcp://host:8786"`). Every run is independent (its own
+tracker, its own frames), so the results are the same as the serial run's, pose for pose; only the
+measured times differ.
 
 A task is a RunTask: the dataset's root and format (each worker opens the files itself: on a
 cluster they must be readable at the same path from every worker), the object and variant, and
@@ -50,12 +51,32 @@ def check_execution(workers: int = 1, scheduler: str | None = None) -> None:
         raise InputError(f"workers must be an integer in 1..{MAX_WORKERS}, got {workers!r}")
     if scheduler is not None:
         if not isinstance(scheduler, str) or not scheduler.strip():
-            raise InputError(f"scheduler must be a Dask scheduler address such as tcp://127.0.0.1:8786, got {scheduler!r}")
+            raise InputError(f"scheduler must be a Dask scheduler address such as tcp://127.0.0.1:8786, "
+                             f"got {scheduler!r}")
         try:
             import distributed  # noqa: F401
         except ImportError:
             raise InputError("--scheduler needs Dask distributed: pip install 'dask[distributed]' "
                              "(or pip install 'rbot[cluster]')") from None
+        check_scheduler_address(scheduler)
+
+
+def check_scheduler_address(scheduler: str) -> None:
+    """Refuse a Dask scheduler address that is not [PROTOCOL://]HOST:PORT (what distributed would
+    refuse with a bare ValueError, e.g. 'missing port number')."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import backends
+
+    try:
+        scheme, loc = parse_address(scheduler.strip())
+        host, port = parse_host_port(loc) if scheme != "inproc" else (loc, 1)
+        ok = scheme in backends and isinstance(port, int) and 1 <= port <= 65535
+    except (ValueError, TypeError):
+        ok = False
+    if not ok:
+        raise InputError(f"scheduler address {scheduler!r} is not PROTOCOL://host:port with a port in 1..65535 and "
+                         f"PROTOCOL one of {', '.join(sorted(backends))}, e.g. tcp://127.0.0.1:8786 (the address "
+                         "`dask scheduler` prints)")
 
 
 def run_tasks(tasks: list, workers: int = 1, scheduler: str | None = None,
@@ -85,7 +106,8 @@ def _check_picklable(task) -> None:
     except (pickle.PicklingError, AttributeError, TypeError) as e:
         raise InputError(f"the tracker or scorer factory cannot be sent to worker processes ({e}); pass a "
                          "picklable object (a module-level function or class instance such as "
-                         "rbot.cli.evaluate.TrackerFactory), not a lambda or a nested function, or use workers=1") from None
+                         "rbot.cli.evaluate.TrackerFactory), not a lambda or a nested function, or use "
+                         "workers=1") from None
 
 
 def _on_processes(tasks, workers, on_done, fn):
@@ -114,9 +136,10 @@ def _on_dask(tasks, scheduler, on_done, fn):
 
     try:
         client = Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError) as e:
+    except (OSError, TimeoutError, ValueError) as e:
         raise InputError(f"cannot reach the Dask scheduler at {scheduler} ({e}); start one with "
-                         "`dask scheduler` and workers with `dask worker ADDRESS`, or run without --scheduler") from None
+                         "`dask scheduler` and workers with `dask worker ADDRESS`, or run without "
+                         "--scheduler") from None
     try:
         futures = [client.submit(fn, t, pure=False) for t in tasks]
         index = {f.key: i for i, f in enumerate(futures)}
