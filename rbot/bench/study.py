@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,6 +92,18 @@ def summary(run: StudyRun, results) -> dict:
                 losses=int(sum(s["resets"] for s in seqs)), ms_median=float(np.median(ms)), sequences=seqs)
 
 
+def _is_summary(data, key: str) -> bool:
+    """A kept summary as summary() writes it: the run's key, success rates in 0..1 (not NaN), a
+    time per frame, the losses and the sequences."""
+    def rate(v):
+        return isinstance(v, float) and 0.0 <= v <= 1.0
+
+    return (isinstance(data, dict) and data.get("key") == key and rate(data.get("success"))
+            and rate(data.get("success_sym")) and isinstance(data.get("ms_median"), (int, float))
+            and not isinstance(data.get("ms_median"), bool) and math.isfinite(data["ms_median"])
+            and isinstance(data.get("losses"), int) and isinstance(data.get("sequences"), list))
+
+
 def load_done(runs_dir: Path, run: StudyRun):
     """The kept summary of `run`, or None when it has not finished (a damaged file is run again)."""
     p = runs_dir / f"{run.key}.json"
@@ -98,12 +111,29 @@ def load_done(runs_dir: Path, run: StudyRun):
         return None
     try:
         data = json.loads(p.read_text())
-        if data.get("key") == run.key and isinstance(data.get("success"), float):
+        if _is_summary(data, run.key):
             return data
-    except (OSError, ValueError, UnicodeDecodeError):
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
         pass
     warnings.warn(f"{p} is damaged; that run is done again", stacklevel=2)
     return None
+
+
+def column_names(roots) -> dict:
+    """{root: its name in the table}: the folder name, with as many parent folders as it takes to tell
+    two roots of the same folder name apart (a/data, b/data)."""
+    roots = list(dict.fromkeys(roots))
+    parts = {r: Path(r).parts or (str(r),) for r in roots}
+    names = {}
+    for r in roots:
+        for k in range(1, len(parts[r]) + 1):
+            tail = parts[r][-k:]
+            if not any(o != r and parts[o][-k:] == tail for o in roots):
+                break
+        names[r] = str(Path(*tail)) if tail else str(r)
+    if len(set(names.values())) < len(names):  # the same folder written two ways (x and x/)
+        names = {r: str(r) for r in roots}
+    return names
 
 
 def write_outputs(out: Path, runs: list[StudyRun], done: dict) -> None:
@@ -112,7 +142,7 @@ def write_outputs(out: Path, runs: list[StudyRun], done: dict) -> None:
 
     labels = list(dict.fromkeys(r.label for r in runs))
     cols = list(dict.fromkeys((r.root, r.protocol) for r in runs))
-    names = {root: Path(root).name or str(root) for root, _ in cols}
+    names = column_names([root for root, _ in cols])
     cell = {(r.label, r.root, r.protocol): done.get(r.key) for r in runs}
     head = ["configuration"] + [f"{names[root]}, {'RBOT protocol' if p == 'rbot' else 'no resets'} (%)"
                                 for root, p in cols] + ["symmetry-aware mean (%)", "median ms"]
