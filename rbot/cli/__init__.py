@@ -26,9 +26,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Options whose value may start with a minus sign (a box left of or above the image: -300,10,100,100),
+#: which argparse would otherwise take for an option.
+_SIGNED_VALUES = ("--init-box",)
+
+
+def _join_signed_values(argv: list) -> list:
+    """['--init-box', '-300,10,100,100'] -> ['--init-box=-300,10,100,100']."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if a in _SIGNED_VALUES and isinstance(nxt, str) and len(nxt) > 1 and nxt[0] == "-" \
+                and (nxt[1].isdigit() or nxt[1] == "."):
+            out.append(f"{a}={nxt}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_signed_values(list(sys.argv[1:] if argv is None else argv)))
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
