@@ -15,6 +15,9 @@ A parameter is named by its section and field, `lines.n_lines`, in `--set`, conf
 (`n_lines`, `motion_prediction`) is refused with its new name. Every section is a frozen dataclass
 that validates its fields; the defaults are SRT3D's, `TrackerConfig.icg()` ICG's region modality,
 and TRACK_DEFAULTS what `rbot track` adds on top of a preset. Lengths are in pixels unless noted.
+
+Why one module: the sections share one validation and one table of names (RENAMED, REMOVED) that
+every message about a parameter uses, and this file is where a reader finds every parameter.
 """
 from __future__ import annotations
 

@@ -80,8 +80,6 @@ def search_here(tracker, frame, T_given, result, T_final):
     refined (rbot.pose_search.PoseSearch); the best candidate (with config.search.twins, the one of
     it and its silhouette twins nearest the track: nearest_twin_of) replaces the pose if it scores
     SEARCH_MARGIN higher, flagged recovered, and the velocity is dropped (a jump is not motion)."""
-    from .pose_search import PoseSearch
-
     cfg = tracker.config
     if (not cfg.search.every or T_final is None or result.confidence >= cfg.search.below
             or (result.lost and cfg.recovery.enabled) or (tracker.history.index + 1) % cfg.search.every):

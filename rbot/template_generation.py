@@ -17,7 +17,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from .errors import InputError
-from .templates import GENERATOR_REVISION, TemplateConfig, Templates  # noqa: F401
+from .templates import TemplateConfig, Templates
 from .viewsphere import look_at_rotations, view_directions
 
 # Geometry of the contour probes, in pixels of the image_size-wide view.

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .backends import make_backend, numba_available  # noqa: F401  (numba_available: public helper)
+from .backends import make_backend
 from .camera import Intrinsics
 from .config import TrackerConfig
 from .corrections import history_for

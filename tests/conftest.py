@@ -8,6 +8,12 @@ ROOT = Path(__file__).resolve().parent.parent
 MESHES = ROOT / "meshes"
 SHARED_MESHES = ROOT.parent / "shared" / "data" / "meshes"
 
+# A rotation error of "zero" (deg). The error is arccos((trace R - 1) / 2); at R = I + rounding the
+# argument is 1 - k eps (eps = 2.2e-16; k a few units for a product of a few rotations, one ulp of the
+# trace near 3 is already k = 2), and arccos(1 - k eps) = sqrt(2 k eps) rad: 1.2e-6 deg at k = 1,
+# 1.2e-5 deg at k = 100. Asserting < 1e-6 deg fails on one ulp; this bound holds to k = 100.
+ZERO_DEG = float(np.degrees(np.sqrt(2 * 100 * np.finfo(float).eps)))
+
 
 @pytest.fixture
 def rng():
@@ -74,3 +80,19 @@ def scene(templates_cache):
     T[:3, :3] = exp_so3(np.array([0.4, 2.2, 0.3]))
     T[:3, 3] = [0.03, -0.02, 0.6]
     return body, t, T, render_over_photo([body], [T])
+
+
+@pytest.fixture(scope="session")
+def four_runs(tmp_path_factory):
+    """Two objects x two variants, 10 scored frames each (rendered)."""
+    if not osmesa_available():
+        pytest.skip("OSMesa is not installed")
+    from rbot.bench.sequence import SequenceSpec, write_sequence
+    from rbot.cli.common import centred_body as _centred_body
+
+    root = tmp_path_factory.mktemp("par") / "rbot"
+    bodies = {n: _centred_body(MESHES / f"{n}.obj", "m", True) for n in ("house", "drill")}
+    occ = _centred_body(MESHES / "lbracket.obj", "m", True)
+    write_sequence(root, bodies, occ, SequenceSpec(n_frames=11, variants=("a_regular", "c_noisy"), seed=4),
+                   progress=False)
+    return root

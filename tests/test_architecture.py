@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parent.parent / "rbot"
-# deprecated aliases of rbot.bench modules, and `python -m rbot` (the command line)
-NOT_CORE = {"render.py", "sequence.py", "dataset.py", "metrics.py", "evaluation.py", "__main__.py"}
+# `python -m rbot` (the command line)
+NOT_CORE = {"__main__.py"}
 CORE = sorted([p for p in PKG.glob("*.py") if p.name not in NOT_CORE] + list((PKG / "backends").glob("*.py")))
 BENCH = sorted((PKG / "bench").glob("*.py"))
 FORBIDDEN_IN_CORE = ("OpenGL", "pyrender", "pyglet", "matplotlib", "rbot.bench", "rbot.cli", "skimage")
@@ -79,19 +79,6 @@ def test_modules_and_classes_stay_small():
             if isinstance(node, ast.ClassDef):
                 size = node.end_lineno - node.lineno + 1
                 assert size <= 200, f"class {node.name} in {path.name} has {size} lines"
-
-
-@pytest.mark.parametrize("old, new, name", [("render", "render", "Renderer"), ("sequence", "sequence", "write_sequence"),
-                                            ("dataset", "dataset", "RbotDataset"), ("metrics", "metrics", "pose_errors"),
-                                            ("evaluation", "protocol", "evaluate"), ("evaluation", "report",
-                                                                                     "markdown_table")])
-def test_old_module_paths_still_import_with_a_deprecation_warning(old, new, name):
-    import importlib
-
-    sys.modules.pop(f"rbot.{old}", None)
-    with pytest.warns(DeprecationWarning, match=f"rbot.{old} moved"):
-        mod = importlib.import_module(f"rbot.{old}")
-    assert getattr(mod, name) is getattr(importlib.import_module(f"rbot.bench.{new}"), name)
 
 
 def test_tracker_backend_still_compares_equal_to_its_name(templates_cache):

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from conftest import ZERO_DEG
 
 from rbot.bench.metrics import (
     add_error,
@@ -60,7 +61,7 @@ def test_symmetric_rotation_error_ignores_the_axis():
 
     R = exp_so3(np.array([0.3, -0.2, 0.5]))
     about_axis = R @ exp_so3(np.array([0.0, 0.0, 1.2]))  # 69 deg about the body z axis
-    assert symmetric_rotation_error_deg(about_axis, R, [0, 0, 1]) < 1e-6
+    assert symmetric_rotation_error_deg(about_axis, R, [0, 0, 1]) < ZERO_DEG  # conftest: arccos at rounding
     tilted = R @ exp_so3(np.array([np.radians(7.0), 0.0, 0.0]))
     assert abs(symmetric_rotation_error_deg(tilted, R, [0, 0, 1]) - 7.0) < 1e-6
 
@@ -83,7 +84,7 @@ def test_symmetric_pose_errors_turn_the_truth_about_the_axis_line():
     turned[:3, :3] = T[:3, :3] @ S
     turned[:3, 3] = T[:3, 3] + T[:3, :3] @ (c - S @ c)
     e_t, e_r = symmetric_pose_errors(turned, T, [0, 0, 1], c)
-    assert e_t < 1e-12 and e_r < 1e-6
+    assert e_t < 1e-12 and e_r < ZERO_DEG
     e_t0, _ = symmetric_pose_errors(turned, T, [0, 0, 1])
     assert e_t0 == pytest.approx(2 * 0.02465 * np.sin(theta / 2))
     shifted = turned.copy()
@@ -119,11 +120,6 @@ def test_a_discrete_symmetry_forgives_only_its_own_turns():
         E[:3, 3] = T[:3, 3] + T[:3, :3] @ (c - S @ c)
         return E
 
-    # A rotation error is arccos((trace R - 1) / 2): at R = I + rounding the argument is 1 - k eps
-    # (eps = 2.2e-16, k a few units for a product of three rotations), and arccos(1 - k eps) =
-    # sqrt(2 k eps) rad, 2e-8 rad = 1.2e-6 deg at k = 1 and 1.2e-5 deg at k = 100: "no error" is
-    # below ZERO_DEG, not below 1e-6 deg, which one ulp of the cosine already exceeds.
-    ZERO_DEG = np.degrees(np.sqrt(2 * 100 * np.finfo(float).eps))
     e_t, e_r = symmetric_pose_errors(turned(180.0), T, [0, 0, 1], c, order=2)
     assert e_t < 1e-12 and e_r < ZERO_DEG
     assert symmetric_pose_errors(turned(90.0), T, [0, 0, 1], c, order=2)[1] == pytest.approx(90.0)

@@ -1,4 +1,4 @@
-"""issue 13: evaluation runs in worker processes and on a Dask cluster give the serial results."""
+"""Evaluation runs in worker processes and on a Dask cluster give the serial results."""
 import numpy as np
 import pytest
 from test_real_inputs import MESHES
@@ -9,24 +9,6 @@ from rbot.errors import InputError
 from rbot.templates import TemplateConfig
 
 TCFG = TemplateConfig(n_divides=2)
-
-
-@pytest.fixture(scope="module")
-def four_runs(tmp_path_factory):
-    """Two objects x two variants, 10 scored frames each (rendered)."""
-    from conftest import osmesa_available
-
-    if not osmesa_available():
-        pytest.skip("OSMesa is not installed")
-    from rbot.bench.sequence import SequenceSpec, write_sequence
-    from rbot.cli import _centred_body
-
-    root = tmp_path_factory.mktemp("par") / "rbot"
-    bodies = {n: _centred_body(MESHES / f"{n}.obj", "m", True) for n in ("house", "drill")}
-    occ = _centred_body(MESHES / "lbracket.obj", "m", True)
-    write_sequence(root, bodies, occ, SequenceSpec(n_frames=11, variants=("a_regular", "c_noisy"), seed=4),
-                   progress=False)
-    return root
 
 
 def _run(root, **kw):
@@ -104,7 +86,7 @@ def test_rendering_in_workers_writes_the_serial_frames(tmp_path):
     if not osmesa_available():
         pytest.skip("OSMesa is not installed")
     from rbot.bench.sequence import SequenceSpec, write_sequence
-    from rbot.cli import _centred_body
+    from rbot.cli.common import centred_body as _centred_body
 
     bodies = {n: _centred_body(MESHES / f"{n}.obj", "m", True) for n in ("house", "mug")}
     occ = _centred_body(MESHES / "lbracket.obj", "m", True)

@@ -457,7 +457,7 @@ def test_R31_garbled_video_is_an_error(tmp_path):
 
 
 def test_R32_same_stem_meshes_are_two_bodies():
-    from rbot.cli import unique_names
+    from rbot.cli.common import unique_names
 
     assert unique_names(["a/drill.obj", "b/drill.obj", "drill_2.obj"]) != ["drill", "drill", "drill_2"]
     assert len(set(unique_names(["a/drill.obj", "b/drill.obj", "drill_2.obj"]))) == 3
@@ -710,7 +710,7 @@ def rendered_rbot(tmp_path_factory):
     if not osmesa_available():
         pytest.skip("OSMesa is not installed")
     from rbot.bench.sequence import SequenceSpec, write_sequence
-    from rbot.cli import _centred_body
+    from rbot.cli.common import centred_body as _centred_body
 
     root = tmp_path_factory.mktemp("fmt") / "rbot"
     body = _centred_body(MESHES / "house.obj", "m", True)

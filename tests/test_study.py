@@ -1,8 +1,8 @@
-"""issue 13: rbot study, a grid of TrackerConfig values x datasets, resumable."""
+"""rbot study: a grid of TrackerConfig values x datasets, resumable."""
 import json
 
 import pytest
-from test_parallel import TCFG, four_runs  # noqa: F401  (the rendered fixture)
+from test_parallel import TCFG
 
 from rbot.bench.study import grid, run_study
 from rbot.cli import main

@@ -224,7 +224,12 @@ def test_silhouette_coverage_matches_ray_casting(name):
         uv = np.vstack([rng.uniform(-1100, 1100, (3000, 2)), q - 0.05 * n, q + 0.05 * n])
         got = covered(np.full(len(uv), k), uv, sil.sil)
         want = _view_rays_hit(mesh, dirs[i], cfg.sphere_radius, focal, uv)
-        assert np.array_equal(got, want), f"view {i}: {np.sum(got != want)} points disagree"
+        # embree casts in float32: a ray is off by ~6e-8 rad, 5e-4 px at this focal length, so a
+        # random point within that of the outline (~1e-6 of them) may fall either way; the points
+        # 0.05 px off the contour (100x that) must all agree
+        n = len(uv) - 2 * len(q)
+        assert np.array_equal(got[n:], want[n:]), f"view {i}: contour points disagree"
+        assert np.sum(got[:n] != want[:n]) <= 1, f"view {i}: {np.sum(got[:n] != want[:n])} random points disagree"
 
 
 def test_distances_match_a_ray_march():

@@ -125,7 +125,7 @@ def _converges(templates, T, img, rng, config=TrackerConfig(), frames=4, trials=
         assert not res.lost and res.confidence > 0.5 and res.n_valid_lines > 150
 
 
-BACKENDS = ["numpy"] + (["numba"] if rbot.tracker.numba_available() else [])
+BACKENDS = ["numpy"] + (["numba"] if rbot.backends.numba_available() else [])
 
 
 @requires_render

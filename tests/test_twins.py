@@ -1,6 +1,6 @@
 """Silhouette twins (rbot.twins) and how the search at the track chooses between them."""
 import numpy as np
-from conftest import render_over_photo, requires_render
+from conftest import ZERO_DEG, render_over_photo, requires_render
 
 from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
 from rbot.bench.metrics import rotation_error_deg
@@ -76,7 +76,7 @@ def test_the_search_takes_the_twin_nearest_the_track(templates_cache):
         won = [Candidate(upside_down, conf, 200)]
         out[twins] = [nearest_twin_of(tr, frame, T, won, ref, 0) for ref in (near_truth, turned(near_truth, FLIP_X))]
     (r, p), (_, p_flipped_track) = out[True]
-    assert rotation_error_deg(p[:3, :3], T[:3, :3]) < 1e-6 and abs(r.confidence - conf) <= TWIN_TOLERANCE
+    assert rotation_error_deg(p[:3, :3], T[:3, :3]) < ZERO_DEG and abs(r.confidence - conf) <= TWIN_TOLERANCE
     assert np.allclose(p_flipped_track, upside_down)
     assert all(np.allclose(p, upside_down) for _, p in out[False])
     body_d, t_d = templates_cache("drill")
@@ -134,7 +134,7 @@ def test_the_choice_counts_twins_of_any_candidate_and_nothing_else(templates_cac
     tr = _ScoredTracker(t, [(T, 1.0), (off, 0.994), (up, 0.97), (turned(off, FLIP_X), 0.97)])
     track = turned(T, exp_so3(np.radians(15.0) * np.array([0.0, 0.0, 1.0])))
     _, p = nearest_twin_of(tr, None, T, [Candidate(T, 1.0, 200), Candidate(off, 0.994, 200)], track, 0)
-    assert rotation_error_deg(p[:3, :3], T[:3, :3]) < 1e-6
+    assert rotation_error_deg(p[:3, :3], T[:3, :3]) < ZERO_DEG  # conftest: arccos at rounding
     tr = _ScoredTracker(t, [(T, 0.806), (near_up, 0.817)], twins=False)
     _, p = nearest_twin_of(tr, None, T, [Candidate(up, 0.803, 200), Candidate(near, 0.795, 200)], track, 0)
     assert np.allclose(p, up) and len(tr.evaluated) == 1

@@ -12,11 +12,10 @@ __all__ = ["Backend", "make_backend", "numba_available"]
 
 
 def numba_available() -> bool:
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether the numba package is installed (the compiled backend's kernels need it)."""
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
 
 
 def make_backend(name: str = "auto") -> Backend:

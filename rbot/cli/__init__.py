@@ -7,10 +7,9 @@ import sys
 from .. import __version__
 from ..errors import RbotError
 from . import evaluate, precompute, sequences, study, track
-from .common import BUNDLED, centred_body, unique_names  # noqa: F401
-from .evaluate import make_tracker_factory  # noqa: F401
+from .evaluate import make_tracker_factory
 
-_centred_body = centred_body  # the name used before rbot 0.2
+__all__ = ["build_parser", "main", "make_tracker_factory"]
 
 
 def build_parser() -> argparse.ArgumentParser:
