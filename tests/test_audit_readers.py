@@ -340,6 +340,11 @@ def test_RW23_a_cache_under_a_file_is_refused_before_generating(tmp_path, small_
     monkeypatch.setattr(tg, "generate_templates", lambda *a, **k: pytest.fail("generated before the path check"))
     with pytest.raises(InputError, match="afile.*is a file, not a folder"):
         load_or_generate(body, TemplateConfig(n_divides=0, n_points=10), tmp_path / "afile" / "c.npz")
+    from rbot import Tracker
+
+    with pytest.raises(InputError, match="afile.*is a file, not a folder"):
+        Tracker.from_mesh(MESHES / "house.obj", Intrinsics(100.0, 100.0, 49.5, 49.5, 100, 100), unit_in_metres=1.0,
+                          cache=str(tmp_path / "afile" / "c.npz"))
 
 
 def test_RW24_output_messages_name_the_users_path(tmp_path):
