@@ -33,6 +33,8 @@ def _point_in_camera(points, normals_b, m, R, t):
 # Fast-math without "no NaN / no inf" (background distances may be inf): lets LLVM reassociate
 # and vectorise the per-pixel products; measured 0.82 -> 0.73 ms per frame.
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+# the default of occ_depth: no depth image of other bodies (no occlusion)
+_NO_OCCLUSION = np.empty((0, 0))
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
@@ -457,7 +459,7 @@ def _covered(depth, step, radius, cu, cv, z):
 @njit(cache=True, nogil=True, error_model="numpy")
 def score_pose(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, R, t,
                fx, fy, cx, cy, n_lines, n_seg, h_f, D, var_min, min_cont, scale=1,
-               occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0):
+               occ_depth=_NO_OCCLUSION, occ_step=4, occ_radius=0.0):
     """The final-pose evaluation of one body in one call: closest view, lines at `scale`
     (build_lines, without the lines another body covers in occ_depth) and their contour contrast.
     Returns (view, valid lines, contrast)."""
@@ -541,7 +543,7 @@ def rasterise_depth(vertices, faces, R, t, fx, fy, cx, cy, step, out, front_only
 def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
                      fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
                      sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first=0,
-                     occ_depth=np.empty((0, 0)), occ_step=4, occ_radius=0.0):
+                     occ_depth=_NO_OCCLUSION, occ_step=4, occ_radius=0.0):
     """Correspondence iterations first..n_corr-1 of one frame for one body: closest view, lines and
     distributions (build_lines), Newton steps (newton_updates). With a depth image of the other bodies
     (occ_depth, rbot.occlusion), lines they cover are dropped in every iteration. Returns (T, steps)."""

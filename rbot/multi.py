@@ -30,8 +30,9 @@ class MultiTracker:
     threads: how many bodies are tracked at once after the depth images are made (each body's
     tracker on one thread; the compiled kernels release the GIL); the results do not depend on it."""
 
-    def __init__(self, bodies, templates, intrinsics: Intrinsics, config: TrackerConfig = TrackerConfig(),
+    def __init__(self, bodies, templates, intrinsics: Intrinsics, config: TrackerConfig | None = None,
                  depth_cell_px: int = 4, threads: int = 1):
+        config = TrackerConfig() if config is None else config
         if len(bodies) != len(templates) or not bodies:
             raise InputError(f"MultiTracker needs one templates object per body, got {len(bodies)} bodies and "
                              f"{len(templates)} templates")
@@ -39,8 +40,10 @@ class MultiTracker:
         if len(configs) != len(bodies):
             raise InputError(f"MultiTracker got {len(configs)} configs for {len(bodies)} bodies: pass one "
                              "TrackerConfig for all, or a list with one per body")
-        if isinstance(depth_cell_px, bool) or not isinstance(depth_cell_px, (int, np.integer)) or not 1 <= depth_cell_px <= 32:
-            raise InputError(f"depth_cell_px must be an integer in 1..32 (pixels per depth-image cell), got {depth_cell_px!r}")
+        if (isinstance(depth_cell_px, bool) or not isinstance(depth_cell_px, (int, np.integer))
+                or not 1 <= depth_cell_px <= 32):
+            raise InputError("depth_cell_px must be an integer in 1..32 (pixels per depth-image cell), "
+                             f"got {depth_cell_px!r}")
         if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= 64:
             raise InputError(f"threads must be an integer in 1..64 (bodies tracked at once), got {threads!r}")
         self.threads = int(threads)
@@ -53,8 +56,8 @@ class MultiTracker:
         self.intrinsics = intrinsics
         self.depth_cell_px = int(depth_cell_px)
         meshes = [b.merged_mesh() for b in self.bodies]
-        self._meshes = [(np.ascontiguousarray(m.vertices, dtype=np.float64), np.ascontiguousarray(m.faces, dtype=np.int64))
-                        for m in meshes]
+        self._meshes = [(np.ascontiguousarray(m.vertices, dtype=np.float64),
+                         np.ascontiguousarray(m.faces, dtype=np.int64)) for m in meshes]
         self._radius = [float(np.linalg.norm(V, axis=1).max()) for V, _ in self._meshes]  # bounding spheres (m)
         # closed meshes with outward faces: their back faces never decide a depth, so they are not rasterised
         self._closed = [front_faces_suffice(m) for m in meshes]
@@ -73,8 +76,8 @@ class MultiTracker:
         else:
             raise InputError(f"which must be a body index in 0..{self.n_bodies - 1} or None, got {which!r}")
         if poses is not None and (not isinstance(poses, (list, tuple)) or len(poses) != self.n_bodies):
-            raise InputError(f"reset needs a list of {self.n_bodies} poses (one per body, in the order of the "
-                             f"bodies), got {type(poses).__name__} of length {len(poses) if hasattr(poses, '__len__') else '?'}")
+            raise InputError(f"reset needs a list of {self.n_bodies} poses (one per body, in the order of the bodies), "
+                             f"got {type(poses).__name__} of length {len(poses) if hasattr(poses, '__len__') else '?'}")
         if frame is not None:
             frame = self.trackers[0].prepare_frame(frame)
             if poses is None:

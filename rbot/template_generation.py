@@ -129,8 +129,9 @@ def _exit_distance(p, d, half):
     return np.maximum(t.min(axis=1), 0.0)
 
 
-def generate_templates(body, config: TemplateConfig = TemplateConfig(), progress: bool = False) -> Templates:
+def generate_templates(body, config: TemplateConfig | None = None, progress: bool = False) -> Templates:
     """Compute the sparse viewpoint model of `body` (see the module docstring)."""
+    config = TemplateConfig() if config is None else config
     start_time = time.perf_counter()
     mesh = body.merged_mesh()
     D = body.diameter

@@ -89,8 +89,8 @@ def _checked_arguments(templates, intrinsics, config) -> TrackerConfig:
     if not isinstance(intrinsics, Intrinsics):
         raise InputError(f"intrinsics must be an rbot.Intrinsics, got {type(intrinsics).__name__}")
     if config.lines.n_lines > templates.n_points:
-        raise InputError(f"config.lines.n_lines={config.lines.n_lines} exceeds the {templates.n_points} points per view "
-                         "of the templates; lower n_lines or precompute with more points")
+        raise InputError(f"config.lines.n_lines={config.lines.n_lines} exceeds the {templates.n_points} "
+                         "points per view of the templates; lower n_lines or precompute with more points")
     return config
 
 
@@ -240,7 +240,8 @@ class Tracker:
                 self.motion.replace_last(result.T_camera_body)
         elif self.config.motion.prediction:
             thr = self.config.confidence.lost_threshold
-            quality = 0.0 if result.lost else float(np.clip(2.0 * (result.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1))
+            quality = (0.0 if result.lost
+                       else float(np.clip(2.0 * (result.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1)))
             self.motion.update(result.T_camera_body, quality)
         if not result.lost:
             self._last_good = result.T_camera_body.copy()  # the caller owns the returned array

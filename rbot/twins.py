@@ -5,8 +5,8 @@ every side; a flat bottle turned half a turn about its axis too. A tracker of co
 histograms cannot tell a pose from its twin, so where it has to choose between them (a pose search
 that jumps) it takes, of those the frame scores alike, the one nearest its track. Found here by
 projecting the template contour of a few dozen views at each pose T and at T S, for S the turns by
-90, 120, 180, 240 and 270 deg about the body axes (symmetry axes of the bundled and RBOT bodies lie along their box axes, through the
-box middle, the body origin).
+90, 120, 180, 240 and 270 deg about the body axes (symmetry axes of the bundled and RBOT bodies lie
+along their box axes, through the box middle, the body origin).
 """
 from __future__ import annotations
 

@@ -50,7 +50,8 @@ def test_evaluation_never_imports_tracker_internals(path):
 
 
 def test_import_rbot_loads_no_opengl_matplotlib_or_evaluation():
-    code = ("import sys, rbot, rbot.tracker, rbot.multi, rbot.io, rbot.overlay, rbot.undistort, rbot.backends.numpy_ref\n"
+    code = ("import sys, rbot, rbot.tracker, rbot.multi, rbot.io, rbot.overlay, rbot.undistort, "
+            "rbot.backends.numpy_ref\n"
             "bad = [m for m in sys.modules if m.split('.')[0] in ('OpenGL', 'pyrender', 'pyglet', 'matplotlib')"
             " or m.startswith('rbot.bench') or m.startswith('rbot.cli')]\n"
             "print(','.join(sorted(bad)))")
@@ -85,5 +86,6 @@ def test_tracker_backend_still_compares_equal_to_its_name(templates_cache):
     from rbot import Intrinsics, Tracker, TrackerConfig
 
     _, t = templates_cache("house", n_divides=1, n_points=60)
-    tr = Tracker(t, Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128), TrackerConfig(lines=dict(n_lines=60)), backend="numpy")
+    tr = Tracker(t, Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128), TrackerConfig(lines=dict(n_lines=60)),
+                 backend="numpy")
     assert tr.backend == "numpy" and tr.backend != "numba" and tr.backend.name == "numpy"

@@ -36,7 +36,8 @@ def test_history_keeps_the_motion_since_the_corrected_frame():
     assert np.allclose(np.linalg.inv(h.at(3)[0]) @ h.at(7)[0], np.linalg.inv(T3) @ T)  # same motion 3 -> 7
     h.record(T, 0.5, same_frame=True)  # a refinement replaces the current frame's entry
     assert [i for i, _, _ in h.frames][-1] == 7 and len(h.frames) == 5
-    assert h.confidences_since(4) == [0.5, 0.9, 0.9] and h.confidences_since(7) == [] and len(h.confidences_since(0)) == 5
+    assert (h.confidences_since(4) == [0.5, 0.9, 0.9] and h.confidences_since(7) == []
+            and len(h.confidences_since(0)) == 5)
     before = [T.copy() for _, T, _ in h.frames]
     h.replace({5: np.eye(4), 7: 2 * np.eye(4)})  # only the frames given change, confidences kept
     assert np.array_equal(h.at(5)[0], np.eye(4)) and np.array_equal(h.at(7)[0], 2 * np.eye(4)) and h.at(7)[1] == 0.5
@@ -142,7 +143,8 @@ def test_a_correction_after_a_lost_stretch_is_retracked_over_the_kept_frames(sce
     wrong[:3, 3] += [0.15, 0.05, 0.0]
     out = {}
     for kept in (0, 8):  # without recovery, which would find the drill again by itself
-        tr = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True), confidence=dict(normalised=True), corrections=dict(kept_frames=kept)))
+        tr = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True), confidence=dict(normalised=True),
+                                           corrections=dict(kept_frames=kept)))
         tr.reset(frames[0], truth[0])
         P = tr.track(frames[1], wrong).T_camera_body
         for i in range(2, 7):
@@ -252,7 +254,8 @@ def test_multi_tracker_starts_and_corrects_one_body(templates_cache):
     T1 = _pose([0.4, 2.2, 0.3], [-0.2, 0.0, 0.9])
     T2 = _pose([1.0, 0.5, -0.3], [0.16, 0.02, 0.7])
     img = render_over_photo([b1, b2], [T1, T2], seed=3)
-    mt = MultiTracker([b1, b2], [t1, t2], CAM, TrackerConfig().with_values({**TRACK_DEFAULTS, "corrections.kept_frames": 4}))
+    mt = MultiTracker([b1, b2], [t1, t2], CAM,
+                      TrackerConfig().with_values({**TRACK_DEFAULTS, "corrections.kept_frames": 4}))
     mt.reset(img, [T1, T2])
     X = T1[:3, :3] @ t1.centers[t1.closest_view(T1)].T + T1[:3, 3:4]  # the drill's box: its contour there
     u, v = CAM.fx * X[0] / X[2] + CAM.cx, CAM.fy * X[1] / X[2] + CAM.cy

@@ -113,7 +113,8 @@ def test_a_discrete_symmetry_forgives_only_its_own_turns():
     T[:3, 3] = [0.01, 0.02, 0.5]
     c = np.array([0.004, -0.003, 0.0])
 
-    def turned(deg, extra=np.zeros(3)):
+    def turned(deg, extra=None):
+        extra = np.zeros(3) if extra is None else extra
         S = exp_so3(np.array([0.0, 0.0, np.radians(deg)]))
         E = T.copy()
         E[:3, :3] = T[:3, :3] @ S @ exp_so3(extra)
@@ -212,8 +213,8 @@ def test_loss_table_counts():
     from rbot.bench.protocol import RunResult
     from rbot.bench.report import loss_counts, loss_table
 
-    pf = {"frame": [1, 2, 3, 4, 5], "success": [True, True, False, False, False], "lost": [False, True, True, False, True],
-          "iou": [0.95, 0.9, 0.2, 0.3, 0.9]}
+    pf = {"frame": [1, 2, 3, 4, 5], "success": [True, True, False, False, False],
+          "lost": [False, True, True, False, True], "iou": [0.95, 0.9, 0.2, 0.3, 0.9]}
     r = RunResult("o", "a_regular", 1, 5, 0.4, 0.4, 0, 0, 0, 1, 1, float("nan"), per_frame=pf)
     c = loss_counts([r])["o"]
     assert c.tolist() == [2, 1, 2, 1, 1, 1]  # 2 really wrong (1 flagged), 2 good (1 false alarm), 1 ambiguous

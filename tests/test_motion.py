@@ -145,7 +145,8 @@ def test_normalised_confidence_stays_above_the_threshold_on_noisy_frames(scene):
 
     frames = [noisy() for _ in range(6)]
     conf = {}
-    for name, cfg in (("plain", TrackerConfig()), ("normalised", TrackerConfig(confidence=dict(normalised=True), histograms=dict(n_bins=16)))):
+    for name, cfg in (("plain", TrackerConfig()),
+                      ("normalised", TrackerConfig(confidence=dict(normalised=True), histograms=dict(n_bins=16)))):
         tr = Tracker(t, CAM, cfg)
         tr.reset(frames[0], T)
         conf[name] = [tr.track(f, T).confidence for f in frames[1:]]
@@ -164,7 +165,8 @@ def test_reference_separability_keeps_a_contaminated_colour_model_lost(scene):
     T_wrong[0, 3] += 0.03
     conf = {}
     for ref in (False, True):
-        tr = Tracker(t, CAM, TrackerConfig(confidence=dict(normalised=True, reference_separability=ref), histograms=dict(n_bins=16)))
+        tr = Tracker(t, CAM, TrackerConfig(confidence=dict(normalised=True, reference_separability=ref),
+                                           histograms=dict(n_bins=16)))
         tr.reset(img, T)
         conf[ref] = []
         for _ in range(10):
@@ -204,9 +206,11 @@ def test_fast_motion_frames_take_the_wide_basin(scene):
     fast[:3, 3] += [0.04, 0.0, 0.0]    # ~43 px
     assert tr.method.for_frame(T, slow) is tr.method
     wide = tr.method.for_frame(T, fast)
-    assert wide.config.lines.scales == cfg.motion.fast_scales == (9, 7, 5, 2, 1) and wide.config.optimizer.n_corr_iterations == 12
+    assert (wide.config.lines.scales == cfg.motion.fast_scales == (9, 7, 5, 2, 1)
+            and wide.config.optimizer.n_corr_iterations == 12)
     assert tr.method.for_frame(T, T) is tr.method and tr.method.for_frame(T, fast) is wide  # made once
-    assert Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True))).method.for_frame(T, fast).config.lines.scales == (5, 2, 2, 1)
+    plain = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True)))
+    assert plain.method.for_frame(T, fast).config.lines.scales == (5, 2, 2, 1)
     for bad in (dict(fast_px=-1.0), dict(fast_scales=(0, 2)), dict(fast_iterations=0)):
         with pytest.raises(Exception, match="motion.fast_"):
             TrackerConfig(motion=bad)
@@ -265,7 +269,8 @@ def test_search_here_finds_a_flipped_track_again(scene):
     # a lost frame is left to the recovery when it is on (its cost stays bounded)
     from rbot.recovery import search_here
 
-    rec = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True), recovery=dict(enabled=True), search=dict(every=1, below=1.0)))
+    rec = Tracker(t, CAM, TrackerConfig(motion=dict(prediction=True), recovery=dict(enabled=True),
+                                        search=dict(every=1, below=1.0)))
     rec.reset(frame, T)
     lost = tr.evaluate(frame, flipped, flipped, 0)
     lost[0].lost = True

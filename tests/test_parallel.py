@@ -12,7 +12,8 @@ TCFG = TemplateConfig(n_divides=2)
 
 
 def _run(root, **kw):
-    return evaluate(TrackerFactory("srt3d", template_config=TCFG, **{"motion.prediction": True, "recovery.enabled": True}), root,
+    return evaluate(TrackerFactory("srt3d", template_config=TCFG,
+                                   **{"motion.prediction": True, "recovery.enabled": True}), root,
                     variants=["a_regular", "c_noisy"],
                     progress=False, make_scorer=ScorerFactory(symmetry={"house": (0.0, 0.0, 1.0)}), **kw)
 

@@ -28,8 +28,8 @@ def test_rotation_grid_is_proper_rotations():
 @requires_render
 def test_depth_and_position_from_the_box(scene):
     """At the true rotation, the hypothesis built from the projected contour's box lies within 1 % of
-    the true depth and 2 mm of the true position (the extent is that of 128 of the 200 points), on the optical axis and off it (where the view
-    seen along the line of sight differs from the one on the axis)."""
+    the true depth and 2 mm of the true position (the extent is that of 128 of the 200 points), on the
+    optical axis and off it (where the view seen along the line of sight differs from the one on the axis)."""
     _, t, T, _ = scene
     for shift in ([0.0, 0.0, 0.0], [0.12, 0.05, 0.0], [-0.1, -0.06, 0.3]):
         Tt = T.copy()

@@ -59,7 +59,8 @@ def test_F10_saturated_frame_is_a_result(house):
 
 POSES = {
     "P1 NaN pose": (np.full((4, 4), np.nan), "NaN"),
-    "P2 infinite translation": (np.array([[1, 0, 0, np.inf], [0, 1, 0, 0], [0, 0, 1, 1], [0, 0, 0, 1.0]]), "NaN or infinite"),
+    "P2 infinite translation": (np.array([[1, 0, 0, np.inf], [0, 1, 0, 0], [0, 0, 1, 1], [0, 0, 0, 1.0]]),
+                                "NaN or infinite"),
     "P3 scaled rotation": (np.diag([2.0, 2.0, 2.0, 1.0]), "orthonormal"),
     "P4 reflection": (np.diag([1.0, 1.0, -1.0, 1.0]), "det -1"),
     "P5 3x4 matrix": (np.eye(4)[:3], "4x4"),

@@ -195,7 +195,8 @@ def _view_rays_hit(mesh, direction, radius, focal, uv):
     """Embree: does the ray from the view camera through view-image points uv (M, 2) hit?"""
     R = look_at_rotation(direction)
     d = np.column_stack([uv / focal, np.ones(len(uv))]) @ R.T
-    return mesh.ray.intersects_any(np.tile(direction * radius, (len(d), 1)), d / np.linalg.norm(d, axis=1, keepdims=True))
+    return mesh.ray.intersects_any(np.tile(direction * radius, (len(d), 1)),
+                                   d / np.linalg.norm(d, axis=1, keepdims=True))
 
 
 @pytest.mark.parametrize("name", ["lbracket", "mug"])

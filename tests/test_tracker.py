@@ -110,7 +110,8 @@ def _perturb(T, rng, deg=5.0, metres=0.02):
     return P
 
 
-def _converges(templates, T, img, rng, config=TrackerConfig(), frames=4, trials=3, backend="auto"):
+def _converges(templates, T, img, rng, config=None, frames=4, trials=3, backend="auto"):
+    config = TrackerConfig() if config is None else config
     for _ in range(trials):
         tr = Tracker(templates, CAM, config, backend=backend)
         tr.reset(img, T)

@@ -19,6 +19,7 @@ rbot.occlusion.OcclusionMap).
 """
 from __future__ import annotations
 
+
 class Backend:
     name = ""
 
