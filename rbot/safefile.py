@@ -69,23 +69,30 @@ def check_output_dir(path, inputs=(), what: str = "output folder") -> Path:
     return path
 
 
-def temp_beside(path, suffix: str | None = None) -> Path:
+def temp_beside(path, suffix: str | None = None, what: str = "output file") -> Path:
     """A new empty temporary file in the folder of `path` (created if needed), with the same suffix
-    (writers that pick a format by suffix still work)."""
+    (writers that pick a format by suffix still work). An OS error is an InputError naming `path`."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix if suffix is not None else path.suffix,
-                               dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix if suffix is not None else path.suffix,
+                                   dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"{what} {path} cannot be written: {exc.strerror or exc}") from None
     os.close(fd)
     return Path(tmp)
 
 
-def replace_into(tmp, path) -> None:
-    """Give a finished temporary file the usual permissions and rename it onto `path`."""
+def replace_into(tmp, path, what: str = "output file") -> None:
+    """Give a finished temporary file the usual permissions and rename it onto `path`; an OS error
+    is an InputError naming `path` (not the temporary file)."""
     umask = os.umask(0)
     os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, path)
+    try:
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise InputError(f"{what} {path} cannot be written: {exc.strerror or exc}") from None
 
 
 @contextmanager
@@ -94,13 +101,10 @@ def atomic_path(path, suffix: str | None = None, what: str = "output file"):
     is removed and `path` is left as it was. An OS error on the temporary file or on `path` (a
     folder in the way, no such folder, no permission, disk full) is an InputError naming `path`."""
     path = Path(path)
-    try:
-        tmp = temp_beside(path, suffix)
-    except OSError as exc:
-        raise InputError(f"{what} {path} cannot be written: {exc.strerror or exc}") from None
+    tmp = temp_beside(path, suffix, what)
     try:
         yield tmp
-        replace_into(tmp, path)
+        replace_into(tmp, path, what)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
         if exc.filename is not None and str(exc.filename) in (str(tmp), str(path)):
