@@ -222,8 +222,10 @@ def run(args) -> int:
     check_execution(args.workers, args.scheduler)
     ds = open_dataset(args.root, args.format)
     variants = args.variants
-    if variants is None and ds.format == "rbot":
-        variants = list(VARIANTS) + ([MODELED] if ds.poses_second is not None else [])
+    if variants is None and ds.format == "rbot":  # the variants on disk (a download may hold only some)
+        held = {v for o in (args.objects or ds.objects) if o in ds.objects for v in ds.variants_of(o)}
+        variants = [v for v in VARIANTS if v in held]
+        variants += [MODELED] if ds.poses_second is not None and "d_occlusion" in held else []
     pairs = sequences(ds, args.objects, variants)  # frame step, frame limit and report folder: evaluate() checks
     if args.mesh_unit is not None:
         from ..body import parse_unit
