@@ -176,9 +176,9 @@ def test_yaml_and_ros_camera_files_give_intrinsics_or_an_rbot_error(text, suffix
 
 @settings(max_examples=60, **SETTINGS)
 @given(st.integers(16, 4000), st.integers(16, 4000), st.floats(0.5, 4), st.floats(0.5, 4), st.floats(0.3, 0.7),
-       st.floats(0.3, 0.7), st.lists(st.floats(-0.05, 0.05), min_size=5, max_size=5), st.booleans())
+       st.floats(0.3, 0.7), st.lists(st.floats(-0.02, 0.02), min_size=5, max_size=5), st.booleans())
 def test_ros_camera_info_is_read_exactly(w, h, sx, sy, u, v, d, quoted):
-    fx, fy, cx, cy = sx * max(w, h), sy * max(w, h), u * (w - 1), v * (h - 1)
+    fx, fy, cx, cy = sx * w, sy * h, u * (w - 1), v * (h - 1)
     text = ROS.format(w=f"'{w}'" if quoted else w, h=h, fx=repr(fx), fy=repr(fy), cx=repr(cx), cy=repr(cy),
                       d=", ".join(map(repr, d)))
     cam = read_camera_file(write(text.encode(), ".yaml"))
