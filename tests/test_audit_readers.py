@@ -9,7 +9,7 @@ import trimesh
 from conftest import MESHES
 
 from rbot import Body, InputError, Intrinsics, MeshError, TemplateConfig, load_or_generate
-from rbot.bench.dataset import RbotDataset, detect_format, write_camera, write_frame, write_poses
+from rbot.bench.dataset import RbotDataset, detect_format, read_frame, write_camera, write_frame, write_poses
 from rbot.errors import DatasetError
 from rbot.geometry import exp_so3
 from rbot.io import read_camera_file, read_pose_file
@@ -290,12 +290,22 @@ def test_RW19_rerendering_fewer_frames_removes_the_old_ones(tmp_path, monkeypatc
     monkeypatch.setattr(render, "Renderer", FakeRenderer)
     body = Body.from_file(MESHES / "house.obj", 1.0)
     cam = Intrinsics(100.0, 100.0, 39.5, 31.5, 80, 64)
-    for n in (5, 3):
+    frames = tmp_path / "house" / "frames"
+    marker = np.full((64, 80, 3), 7, np.uint8)
+
+    def render(n):
         spec = SequenceSpec(n_frames=n, variants=("a_regular",), intrinsics=cam, photo_background=False)
         write_sequence(tmp_path, {"house": body}, body, spec, progress=False)
-    (tmp_path / "house" / "frames" / "c_noisy0007.png").write_bytes(b"x")  # another variant: left alone
-    names = sorted(p.name for p in (tmp_path / "house" / "frames").iterdir())
+
+    render(5)
+    (frames / "c_noisy0007.png").write_bytes(b"x")  # another variant: left alone
+    write_frame(frames / "a_regular0000.png", marker)
+    render(5)  # the same poses: an interrupted run resumes, the frames on disk are kept
+    assert (read_frame(frames / "a_regular0000.png") == marker).all()
+    render(3)  # other poses (the trajectory depends on the count): every frame is rendered again
+    names = sorted(p.name for p in frames.iterdir())
     assert names == ["a_regular0000.png", "a_regular0001.png", "a_regular0002.png", "c_noisy0007.png"]
+    assert not (read_frame(frames / "a_regular0000.png") == marker).all()
 
 
 # ------------------------------------------------------------------------------------------------ meshes

@@ -244,8 +244,10 @@ def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSp
                    workers: int = 1, scheduler: str | None = None) -> Path:
     """Render `bodies` ({name: Body}) and write the RBOT layout under `root`.
 
-    The trajectories depend only on spec.seed (shared by all objects, as in RBOT); frames already
-    on disk are skipped so that an interrupted run resumes. workers=N renders the objects in N
+    The trajectories depend only on spec.seed and the frame count (shared by all objects, as in
+    RBOT); frames already on disk are skipped so that an interrupted run resumes, when the poses
+    file on disk holds the same poses (else every frame of the variants written is rendered again),
+    and frames beyond the new count are removed. workers=N renders the objects in N
     processes, scheduler='tcp://host:port' on a Dask cluster (rbot.bench.parallel; root must be
     writable at the same path by every worker); the frames are the same as a serial run's."""
     from .dataset import OCCLUDER_NAME, write_camera, write_poses
@@ -260,11 +262,13 @@ def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSp
     traj = random_trajectory(n_total, seed=spec.seed, diameter=max_d, intrinsics=cam)[:: spec.frame_step]
     occ = occluder_trajectory(random_trajectory(n_total, seed=spec.seed, diameter=max_d, intrinsics=cam),
                               seed=spec.seed + 1)[:: spec.frame_step]
+    restart = _other_poses(root / "poses_first.txt", traj)  # frames on disk are of other poses: render all again
     write_poses(root / "poses_first.txt", traj)
     write_poses(root / "poses_second.txt", occ)
     write_camera(root / "camera_calibration.txt", cam)
     occluder.mesh.copy().apply_scale(1000.0).export(root / f"{OCCLUDER_NAME}.obj")
-    tasks = [_BodyRender(str(root.resolve()), name, body, occluder, spec, traj, occ) for name, body in bodies.items()]
+    tasks = [_BodyRender(str(root.resolve()), name, body, occluder, spec, traj, occ, restart)
+             for name, body in bodies.items()]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -292,6 +296,23 @@ class _BodyRender:
     spec: SequenceSpec
     traj: np.ndarray
     occ: np.ndarray
+    restart: bool = False  # the frames on disk are of other poses: none is kept
+
+
+def _other_poses(path: Path, poses: np.ndarray) -> bool:
+    """True unless `path` holds exactly `poses` (as write_poses writes them): the frames beside an
+    RBOT pose file belong to its poses, so an interrupted run resumes only when they are the same."""
+    from ..errors import DatasetError
+    from .dataset import read_pose_rows
+
+    if not path.is_file():
+        return True
+    try:
+        rows, _ = read_pose_rows(path)
+    except DatasetError:
+        return True
+    new = np.concatenate([poses[:, :3, :3].reshape(len(poses), 9), poses[:, :3, 3] / 0.001], axis=1)
+    return rows.shape != new.shape or not np.array_equal(rows, new)
 
 
 def render_body(task: _BodyRender, on_frame=None) -> int:
@@ -308,10 +329,10 @@ def render_body(task: _BodyRender, on_frame=None) -> int:
     noise_rng_seed = [spec.seed, 99]
     d = root / name / "frames"
     d.mkdir(parents=True, exist_ok=True)
-    for v in spec.variants:  # frames of an earlier, longer rendering: not of these poses any more
+    for v in spec.variants:  # frames of an earlier rendering of other poses, or beyond the new count
         for f in d.glob(f"{v}*.png"):
             tail = f.name[len(v):-len(".png")]
-            if tail.isascii() and tail.isdigit() and int(tail) >= len(traj):
+            if tail.isascii() and tail.isdigit() and (task.restart or int(tail) >= len(traj)):
                 f.unlink()
     body.mesh.copy().apply_scale(1000.0).export(root / name / f"{name}.obj")
     bg = MovingBackground(cam, len(traj), seed=spec.seed, photo=spec.photo_background)
