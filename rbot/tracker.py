@@ -52,18 +52,18 @@ def check_frame(frame, intrinsics: Intrinsics) -> np.ndarray:
         raise InputError(f"frame must be a numpy array (H, W, 3) uint8 RGB, got {type(frame).__name__}")
     if frame.dtype != np.uint8:
         if frame.dtype == np.bool_:
-            how = "frame.astype(np.uint8) * 255 for a mask"
+            how = "convert with frame.astype(np.uint8) * 255 for a mask"
         elif frame.dtype == np.uint16:
-            how = "(frame >> 8).astype(np.uint8) for 16-bit images (0..65535)"
+            how = "convert with (frame >> 8).astype(np.uint8) for 16-bit images (0..65535)"
         elif frame.dtype == np.int8:
-            how = "(frame.astype(np.int16) + 128).astype(np.uint8) for signed 8-bit images (-128..127)"
+            how = "convert with (frame.astype(np.int16) + 128).astype(np.uint8) for signed 8-bit images (-128..127)"
         elif np.issubdtype(frame.dtype, np.integer):
-            how = "np.clip(frame, 0, 255).astype(np.uint8) for values in 0..255"
+            how = "convert with np.clip(frame, 0, 255).astype(np.uint8) for values in 0..255"
         elif np.issubdtype(frame.dtype, np.floating):
-            how = "(np.clip(frame, 0, 1) * 255).astype(np.uint8) for floats in [0, 1]"
+            how = "convert with (np.clip(frame, 0, 1) * 255).astype(np.uint8) for floats in [0, 1]"
         else:
-            how = "an (H, W, 3) uint8 RGB image"
-        raise InputError(f"frame must be uint8 RGB, got dtype {frame.dtype}; convert with {how}")
+            how = "pass an image of 8-bit RGB values, as cv2 or imageio read them (cv2's BGR reversed)"
+        raise InputError(f"frame must be uint8 RGB, got dtype {frame.dtype}; {how}")
     if frame.ndim == 2:
         raise InputError("frame is greyscale (H, W); rbot needs colour (H, W, 3) RGB, e.g. np.dstack([g, g, g])")
     if frame.ndim != 3 or frame.shape[2] != 3:
