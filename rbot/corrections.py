@@ -64,7 +64,7 @@ def check_entering_pose(T, name: str = "T_camera_body",
         raise InputError(f"{name}: the body is behind the camera (z = {T[2, 3]:.3f} m); T_camera_body maps body "
                          "points into the camera frame (OpenCV axes, z forward): is it T_body_camera (invert it)?")
     if T[2, 3] > MAX_DISTANCE_M:
-        raise InputError(f"{name}: the body is {T[2, 3]:.0f} m away; is the translation in millimetres? {fix}")
+        raise InputError(f"{name}: the body is {T[2, 3]:.4g} m away; is the translation in millimetres? {fix}")
     return T
 
 

@@ -110,15 +110,17 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
     if isinstance(box, (str, bytes)):
         raise InputError(f"box must be (x, y, w, h) in pixels, four numbers, not the string {box!r}")
     box = check_box(box, tracker.intrinsics)
-    if distance is not None and (isinstance(distance, (bool, np.bool_)) or not isinstance(distance, (int, float,
-                                 np.integer, np.floating)) or not np.isfinite(distance) or distance <= 0):
-        raise InputError(f"distance must be a positive number of metres, got {distance!r}")
-    distance = None if distance is None else float(distance)
+    if distance is not None:
+        d = (float(distance) if isinstance(distance, (int, float, np.integer, np.floating))
+             and not isinstance(distance, (bool, np.bool_)) and abs(distance) < 1e300 else float("nan"))
+        if not (np.isfinite(d) and d > 0):
+            raise InputError(f"distance must be a positive number of metres, got {_short(distance)}")
+        distance = d
     n_candidates = _count(n_candidates)
     if min_contrast is not None and (isinstance(min_contrast, (bool, np.bool_)) or not isinstance(
             min_contrast, (int, float, np.integer, np.floating)) or not 0 <= min_contrast <= 1):
         raise InputError(f"min_contrast must be a number in 0..1 (the contour contrast a found body reaches under "
-                         f"the box's colours; default {MIN_BOX_CONTRAST}), got {min_contrast!r}")
+                         f"the box's colours; default {MIN_BOX_CONTRAST}), got {_short(min_contrast)}")
     first = None if rotation is None else _rotation(rotation)[None]
     _check_depth_known(box, tracker.intrinsics, distance)
     model = box_colour_model(frame, box, tracker.config.histograms.n_bins)
@@ -155,6 +157,15 @@ def initialize(tracker, frame, box, distance: float | None = None, rotation=None
                       bool(alternatives), alternatives, box_sep, best_box)
 
 
+def _short(value) -> str:
+    """A value as a message shows it: one line, at most 60 characters."""
+    try:
+        text = " ".join(repr(value).split())
+    except ValueError:  # an int of more than 4,300 digits
+        return f"a {type(value).__name__} too long to show"
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _count(n_candidates) -> int:
     """n_candidates checked: None (N_CANDIDATES) or an integer in 1..INIT_SEARCH['refine']."""
     if n_candidates is None:
@@ -163,16 +174,20 @@ def _count(n_candidates) -> int:
     if (isinstance(n_candidates, (bool, np.bool_)) or not isinstance(n_candidates, (int, np.integer))
             or not 1 <= n_candidates <= top):
         raise InputError(f"n_candidates must be an integer in 1..{top} (the candidates finished and judged; default "
-                         f"{N_CANDIDATES}), got {n_candidates!r}")
+                         f"{N_CANDIDATES}), got {_short(n_candidates)}")
     return int(n_candidates)
 
 
 def _rotation(rotation) -> np.ndarray:
     """A rough 3x3 R_camera_body checked (geometry.check_rotation once it is 3x3 finite numbers)."""
     try:
-        R = np.asarray(rotation, dtype=np.float64)
+        R = np.asarray(rotation)
+        if R.dtype.kind not in "iuf":  # not complex, strings, objects: no silent cast
+            raise TypeError(R.dtype)
+        R = R.astype(np.float64)
     except (TypeError, ValueError):
-        raise InputError(f"rotation must be a 3x3 rotation matrix R_camera_body, got {rotation!r}") from None
+        raise InputError(f"rotation must be a 3x3 rotation matrix R_camera_body of real numbers, got "
+                         f"{_short(rotation)}") from None
     if R.shape != (3, 3):
         hint = ": pass the rotation part T[:3, :3] of a 4x4 pose" if R.shape == (4, 4) else ""
         raise InputError(f"rotation must be a 3x3 rotation matrix R_camera_body, got shape {R.shape}{hint}")

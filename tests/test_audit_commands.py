@@ -187,7 +187,8 @@ def test_C9_a_detection_in_millimetres_is_refused_as_init_pose_is(tmp_path, caps
     (dict(min_contrast="x"), "min_contrast"), (dict(min_contrast=float("nan")), "min_contrast"),
     (dict(min_contrast=-1.0), "min_contrast"),
     (dict(rotation=np.eye(4)), "3x3"), (dict(rotation=np.full((3, 3), np.nan)), "rotation"),
-    (dict(rotation="abc"), "rotation"),
+    (dict(rotation="abc"), "rotation"), (dict(rotation=np.eye(3) * 1j), "real numbers"),
+    (dict(distance=10**400), "distance"), (dict(n_candidates=10**5000), "too long to show"),
 ])
 def test_C10_initialize_refuses_bad_arguments(tracker_and_frame, kw, says):
     tr, frame = tracker_and_frame
