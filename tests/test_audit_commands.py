@@ -314,6 +314,14 @@ def test_C20_detection_boxes_are_checked_when_the_file_is_read(tmp_path, capsys,
     assert not (tmp_path / "out" / "poses.jsonl").exists()
 
 
+@pytest.mark.parametrize("line, says", [('{"frame": 1' + "0" * 5000 + ', "box": [1, 2, 30, 40]}', "4,300 digits"),
+                                        ("[" * 100000, "nested"), ('{"frame": 1, "frame": 2, "box": [1, 2, 30, 40]}',
+                                                                   '"frame" is given twice')])
+def test_C24_detections_lines_json_cannot_hold(tmp_path, capsys, line, says):
+    rc, err = run(capsys, *_track_args(tmp_path, "--detections", _detections(tmp_path, line)))
+    assert rc == 1 and "line 1" in err and says in err, err
+
+
 def test_C21_detections_file_wording(tmp_path, capsys):
     rc, err = run(capsys, *_track_args(tmp_path, "--detections", tmp_path / "none.jsonl"))
     assert rc == 1 and "detections file not found" in err and "file file" not in err, err

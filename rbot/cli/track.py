@@ -68,9 +68,14 @@ def read_detections(path, intrinsics=None) -> dict:
             continue
         where = f"{path} line {n}"
         try:
-            d = json.loads(line)
+            d = json.loads(line, object_pairs_hook=_unique_keys)
         except json.JSONDecodeError as e:
             raise InputError(f"{where}: not JSON ({e.msg})") from None
+        except _RepeatedKey as e:
+            raise InputError(f"{where}: {e}") from None
+        except (ValueError, RecursionError):  # json's own: an integer of more than 4,300 digits, too deep a nesting
+            raise InputError(f"{where}: not a detection (a number of more than 4,300 digits, or lists nested too "
+                             "deep)") from None
         if (not isinstance(d, dict) or not isinstance(d.get("frame"), int) or isinstance(d.get("frame"), bool)
                 or d["frame"] < 0):
             raise InputError(f"{where}: needs \"frame\": a frame number >= 0")
@@ -96,6 +101,20 @@ def read_detections(path, intrinsics=None) -> dict:
                     raise InputError(f"{where}: {e}") from None
             det = ("box", d["frame"], box)
         out.setdefault(at, []).append(det)
+    return out
+
+
+class _RepeatedKey(ValueError):
+    pass
+
+
+def _unique_keys(pairs) -> dict:
+    """A JSON object whose keys are given once (json.loads keeps the last of a repeated one)."""
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise _RepeatedKey(f"\"{k}\" is given twice; give each field once")
+        out[k] = v
     return out
 
 
@@ -168,11 +187,13 @@ def run(args) -> int:
     from ..body import Body
     from ..config import PRESETS, TRACK_DEFAULTS
     from ..errors import InputError
-    from ..io import FrameSource, read_camera_file, read_pose_file
+    from ..frames import FrameSource
+    from ..io import read_camera_file, read_pose_file
     from ..multi import MultiTracker
     from ..overlay import VideoWriter, confidence_color, draw_contour, label
     from ..safefile import atomic_path, check_output_dir, check_output_file
-    from ..templates import TemplateConfig, cached_templates
+    from ..template_cache import cached_templates
+    from ..templates import TemplateConfig
     from ..tracker import Tracker
     from .evaluate import parse_settings
 
