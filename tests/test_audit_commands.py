@@ -100,6 +100,17 @@ def test_C5_an_input_elsewhere_in_the_output_root_is_read_and_kept(tmp_path, cap
     assert mesh.read_bytes() == before and (root / "part" / "part.obj").is_file()
 
 
+@pytest.mark.parametrize("extra, says", [(["--seed", "-1"], "--seed must be >= 0"),
+                                         (["--frames", str(10**12)], "at most 1,000,000"),
+                                         (["--frames", "3", "--frame-step", str(10**12)], "at most 1,000,000")])
+def test_C25_render_sequence_refuses_negative_seeds_and_endless_trajectories(tmp_path, capsys, extra, says):
+    rc, err = run(capsys, "render-sequence", tmp_path / "r", "--mesh", HOUSE, "--quiet", *extra)
+    assert rc == 1 and says in err, err
+    assert not (tmp_path / "r").exists()
+    rc, err = run(capsys, "demo", "--out", tmp_path / "d", "--frames", str(10**12))
+    assert rc == 1 and "at most 1,000,000" in err, err
+
+
 # ------------------------------------------------------------------ 6, 7: --symmetry
 def test_C6_symmetry_order_is_bounded(tmp_path, capsys):
     from rbot.cli.evaluate import parse_symmetry

@@ -33,6 +33,11 @@ def add_render_sequence_parser(sub):
     p.set_defaults(func=render_sequence)
 
 
+#: The longest trajectory render-sequence and demo make (poses, (frames - 1) x frame step + 1): its
+#: arrays take about 100 bytes a pose; a billion asked for 87 TiB.
+MAX_POSES = 1_000_000
+
+
 def sequence_outputs(root, names, variants, n_frames: int):
     """The files rbot.bench.sequence.write_sequence writes under `root` for bodies `names` (of the
     frames, those already there: the others cannot be an input)."""
@@ -68,6 +73,11 @@ def render_sequence(args) -> int:
         raise InputError(f"unknown variants {bad}; use {list(VARIANTS)}")
     if args.frames < 2 or args.frame_step < 1:
         raise InputError("--frames must be >= 2 and --frame-step >= 1")
+    if (args.frames - 1) * args.frame_step + 1 > MAX_POSES:
+        raise InputError(f"--frames {args.frames} x --frame-step {args.frame_step} asks for a trajectory of "
+                         f"{(args.frames - 1) * args.frame_step + 1} poses; at most {MAX_POSES:,} (RBOT's have 1001)")
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
     from ..safefile import check_output_dir
 
     paths = args.mesh or [str(p) for p in sorted(BUNDLED.glob("*.obj"))]
@@ -121,6 +131,8 @@ def demo(args) -> int:
 
     if args.frames < 2:
         raise InputError(f"--frames must be >= 2 (frame 0 initialises, the others are tracked), got {args.frames}")
+    if args.frames > MAX_POSES:
+        raise InputError(f"--frames must be at most {MAX_POSES:,} (a demo renders 150), got {args.frames}")
     out = check_output_dir(args.out, inputs=[args.mesh], what="demo output folder")
     for name in ("overlay.mp4", "overlay_strip.png", "sequence"):
         if (out / name).exists() and ((out / name).is_dir() != (name == "sequence")):
