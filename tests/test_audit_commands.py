@@ -352,6 +352,18 @@ def test_C22_detections_past_the_last_frame_are_named(tmp_path, capsys):
     assert "warning" in err and "frame 1 (arriving at 7)" in err and "frame 9" in err, err
 
 
+def test_C26_a_detection_box_that_cannot_start_a_search_is_reported_not_fatal(tmp_path, capsys):
+    from rbot.bench.dataset import write_frame
+
+    args = _track_args(tmp_path)
+    for i in range(2):
+        write_frame(tmp_path / "frames" / f"{i}.png", np.full((CAM.height, CAM.width, 3), 90, np.uint8))
+    dets = _detections(tmp_path, {"frame": 1, "box": [0, 0, CAM.width, CAM.height]})  # cut on both axes
+    rc, err = run(capsys, *args, "--detections", dets)
+    assert rc == 0 and "frame 1: the box" in err and "--init-distance" in err, err
+    assert len((tmp_path / "out" / "poses.jsonl").read_text().splitlines()) == 2
+
+
 # ------------------------------------------------------------------ Low: correct, reset
 def test_C23_correct_and_reset_arguments(tracker_and_frame):
     tr, frame = tracker_and_frame

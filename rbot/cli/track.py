@@ -123,6 +123,8 @@ def _apply_detection(tracker, frame, det, i, results, restart):
     stream frame that is the tracker's frame 0. Returns (results, restart)."""
     import sys
 
+    from ..errors import InputError
+
     kind, k, value = det
     if kind == "pose":
         c = tracker.correct(value, k - restart) if k >= restart else None
@@ -142,7 +144,11 @@ def _apply_detection(tracker, frame, det, i, results, restart):
     from ..tracker import Tracker
 
     search = Tracker(tracker.templates, tracker.intrinsics, tracker.config)  # the running track stays intact
-    r = search.initialize(frame, value)
+    try:
+        r = search.initialize(frame, value)
+    except InputError as e:  # e.g. a box cut by the border on both axes: one detection, not the whole run
+        print(f"rbot track: frame {i}: the box {value} is not used: {e}; tracking continues", file=sys.stderr)
+        return results, restart
     if not r.found:
         print(f"rbot track: frame {i}: no body found in the box {value}; tracking continues", file=sys.stderr)
         return results, restart
