@@ -61,6 +61,10 @@ def main(argv=None) -> int:
         print(f"rbot {args.command}: error: {exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else ""),
               file=sys.stderr)
         return 1
+    except MemoryError:  # a size no check foresaw: one line, outputs intact (they are written at the end)
+        print(f"rbot {args.command}: error: out of memory; use smaller sizes (frames, views, image size) or "
+              "a machine with more memory", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
