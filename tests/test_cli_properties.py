@@ -3,9 +3,11 @@ enumerations, valid or not), ends in exit code 0, 1 or 2 with a message, never i
 command gets one input that always fails (a mesh that is not one, a mesh unit that makes the
 dataset's mesh implausible, a missing video), so that no example tracks, renders or precomputes
 for real; everything checked before it is exercised."""
+import atexit
 import contextlib
 import io
 import json
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -28,6 +30,7 @@ def _places():
     from rbot.io import write_camera_file, write_pose_file
 
     d = Path(tempfile.mkdtemp(prefix="rbot-cli-props-"))
+    atexit.register(shutil.rmtree, d, True)
     write_camera_file(d / "cam.json", Intrinsics(30.0, 30.0, 15.5, 11.5, 32, 24))
     T = np.eye(4)
     T[2, 3] = 0.6

@@ -138,7 +138,8 @@ def write_report(results: list[RunResult], out_dir, label: str = "tracker", rese
     md = [f"# Evaluation: {label}", "", f"frame step {results[0].frame_step}, {results[0].n_frames} frames per run", "",
           "## Success rate (%), 5 cm / 5 deg", markdown_table(results), "",
           "## Success rate (%), 2 cm / 2 deg", markdown_table(results, "success_2"), "",
-          "## Resets (RBOT protocol) or losses (no-reset protocol)", markdown_table(results, "resets", 1.0, "{:.0f}"), "",
+          "## Resets (RBOT protocol) or losses (no-reset protocol)",
+          markdown_table(results, "resets", 1.0, "{:.0f}"), "",
           "## Recoveries without a reset (no-reset protocol)", markdown_table(results, "recoveries", 1.0, "{:.0f}"), "",
           "## Mean translation error (mm)", markdown_table(results, "mean_translation_error_mm", 1.0), "",
           "## Mean rotation error (deg)", markdown_table(results, "mean_rotation_error_deg", 1.0), "",
@@ -153,7 +154,8 @@ def write_report(results: list[RunResult], out_dir, label: str = "tracker", rese
         md += ["## Losses and re-detections (no resets; a loss is a run of failed frames, symmetry-aware where "
                "given, re-detected when a successful frame follows)", episode_table(results), ""]
     if any("iou" in r.per_frame for r in results):
-        md += [f"## Loss detection (silhouette IoU with the truth < {IOU_WRONG} = really wrong)", loss_table(results), ""]
+        md += [f"## Loss detection (silhouette IoU with the truth < {IOU_WRONG} = really wrong)", loss_table(results),
+               ""]
     md += ["## Time per frame, median / p95 (ms)"]
     md += ["| object | variant | median | p95 |", "|---|---|---|---|"]
     md += [f"| {r.object} | {r.variant} | {r.ms_median:.2f} | {r.ms_p95:.2f} |" for r in results]
