@@ -11,8 +11,9 @@ from .config import TrackerConfig
 from .errors import DatasetError, InputError, MeshError, RbotError, RenderError, TemplateFileError
 from .geometry import check_pose, exp_se3, invert, log_se3
 from .multi import MultiTracker
+from .template_cache import load_or_generate
 from .template_generation import generate_templates
-from .templates import TemplateConfig, Templates, load_or_generate
+from .templates import TemplateConfig, Templates
 from .tracker import Tracker, TrackResult, track
 
 __all__ = [

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .geometry import check_pose, invert, polar_step, rotation_angle
+from .geometry import check_entering_pose, invert, polar_step, rotation_angle
 
 HISTORY = 300
 CONFIDENT = 0.8
@@ -49,23 +49,6 @@ CATCH_UP_ITERATIONS = 3
 CATCH_UP_STEP = 3  # re-track every third kept frame, counted back from the current one (1: every one)
 CATCH_UP_FINAL_LINES = 100  # the current frame: all iterations with these lines (the next track() refines)
 
-
-#: A body farther than this (metres) is taken for a translation in millimetres (as rbot.io.read_pose_file).
-MAX_DISTANCE_M = 50.0
-
-
-def check_entering_pose(T, name: str = "T_camera_body",
-                        fix: str = "give the translation in metres (divide millimetres by 1000)") -> np.ndarray:
-    """The one check of a pose that starts or moves a track (Tracker.reset, Tracker.correct, rbot
-    track's --detections; --init-pose's reader says the same): check_pose, then the body in front of
-    the camera and nearer than MAX_DISTANCE_M (a farther one is a translation in millimetres)."""
-    T = check_pose(T, name)
-    if not T[2, 3] > 0:
-        raise InputError(f"{name}: the body is behind the camera (z = {T[2, 3]:.3f} m); T_camera_body maps body "
-                         "points into the camera frame (OpenCV axes, z forward): is it T_body_camera (invert it)?")
-    if T[2, 3] > MAX_DISTANCE_M:
-        raise InputError(f"{name}: the body is {T[2, 3]:.4g} m away; is the translation in millimetres? {fix}")
-    return T
 
 
 class PoseHistory:

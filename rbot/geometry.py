@@ -133,7 +133,15 @@ def check_rotation(R, name: str = "rotation", tolerance: float = ROTATION_TOLERA
     written with 5 significant digits) and det > 0; refused with InputError naming the measured
     error and the likely cause otherwise.
     """
-    R = np.asarray(R, dtype=np.float64)
+    try:
+        R = np.asarray(R, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a 3x3 array of real numbers, got {type(R).__name__}") from None
+    if R.shape != (3, 3):
+        hint = " (a 4x4 pose: pass its rotation T[:3, :3])" if R.shape == (4, 4) else ""
+        raise InputError(f"{name} must be a 3x3 rotation, got shape {R.shape}{hint}")
+    if not np.all(np.isfinite(R)):
+        raise InputError(f"{name} contains NaN or infinite values")
     err = float(np.abs(R.T @ R - _EYE3).max())
     if not np.isfinite(err) or err > tolerance:
         raise InputError(f"{name} is not orthonormal: max |R^T R - I| = {err:.2e} (rbot accepts up to "
@@ -214,4 +222,23 @@ def polar_step(T: np.ndarray, steps: int = 1) -> np.ndarray:
     for _ in range(steps):
         R = 1.5 * R - 0.5 * R @ R.T @ R
     T[:3, :3] = R
+    return T
+
+
+#: A body farther than this (metres) is taken for a translation in millimetres.
+MAX_DISTANCE_M = 50.0
+
+
+def check_entering_pose(T, name: str = "T_camera_body",
+                        fix: str = "give the translation in metres (divide millimetres by 1000)") -> np.ndarray:
+    """The one check of a pose that starts or moves a track (Tracker.reset, Tracker.correct,
+    MultiTracker.reset, the pose files of --init-pose and rbot track's --detections): check_pose,
+    then the body in front of the camera and nearer than MAX_DISTANCE_M (a farther one is a
+    translation in millimetres)."""
+    T = check_pose(T, name)
+    if not T[2, 3] > 0:
+        raise InputError(f"{name}: the body is behind the camera (z = {T[2, 3]:.3f} m); T_camera_body maps body "
+                         "points into the camera frame (OpenCV axes, z forward): is it T_body_camera (invert it)?")
+    if T[2, 3] > MAX_DISTANCE_M:
+        raise InputError(f"{name}: the body is {T[2, 3]:.4g} m away; is the translation in millimetres? {fix}")
     return T

@@ -15,7 +15,7 @@ import numpy as np
 from .camera import Intrinsics
 from .config import TrackerConfig
 from .errors import InputError
-from .geometry import check_pose
+from .geometry import check_entering_pose, check_pose
 from .occlusion import OcclusionMap, front_faces_suffice, grid_shape
 from .recovery import look_again
 from .tracker import Tracker, TrackResult
@@ -82,8 +82,8 @@ class MultiTracker:
             frame = self.trackers[0].prepare_frame(frame)
             if poses is None:
                 raise InputError("reset(frame, poses) needs the poses together with the frame")
-            for k in idx:
-                check_pose(poses[k], f"poses[{k}]")  # all validated before any colour model is forgotten
+            for k in idx:  # all validated before any colour model is forgotten (rbot.geometry.check_entering_pose)
+                check_entering_pose(poses[k], f"poses[{k}]")
         for k in idx:
             self.trackers[k].reset(frame, None if poses is None else poses[k], _prepared=True)
 

@@ -73,7 +73,8 @@ def hypotheses_in_box(templates, R: np.ndarray, box, intrinsics, depth_scales=(1
     use_w, use_h = not (cut[0] or cut[2]), not (cut[1] or cut[3])
     if not (use_w or use_h) and depth_hint is None:
         raise InputError(f"box {box!r} is cut by the image border on both axes; its size says nothing about the "
-                         "depth: give an approximate distance (depth_hint)")
+                         "depth: give an approximate distance (Tracker.initialize(..., distance=), "
+                         "rbot track --init-distance)")
     u0, v0 = x + 0.5 * w, y + 0.5 * h
     ray = np.array([(u0 - cam.cx) / cam.fx, (v0 - cam.cy) / cam.fy, 1.0])
     o = np.einsum("kji,j->ki", R, ray / np.linalg.norm(ray))  # R^T ray: the line of sight in body axes

@@ -58,7 +58,8 @@ def check_output_file(path, inputs=(), what: str = "output file") -> Path:
 
 def check_output_dir(path, inputs=(), what: str = "output folder") -> Path:
     """Refuse an output folder path that is an existing file, lies under a file, is unwritable, or
-    contains / is one of the inputs."""
+    is one of the inputs (inputs inside it that a writer would replace are the writer's check,
+    rbot.cli.common.refuse_inputs_at_outputs)."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise InputError(f"{what} {path} is an existing file, not a folder; give a folder name")

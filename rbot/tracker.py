@@ -18,7 +18,7 @@ from .camera import Intrinsics
 from .config import TrackerConfig
 from .corrections import history_for
 from .errors import InputError
-from .geometry import check_pose, polar_step
+from .geometry import check_entering_pose, check_pose, polar_step
 from .histograms import ColorHistograms
 from .method import Method, StageTimers
 from .motion import ConstantVelocity
@@ -92,6 +92,23 @@ def _checked_arguments(templates, intrinsics, config) -> TrackerConfig:
         raise InputError(f"config.lines.n_lines={config.lines.n_lines} exceeds the {templates.n_points} "
                          "points per view of the templates; lower n_lines or precompute with more points")
     return config
+
+
+def _checked_reset(tracker, frame, T_camera_body, prepared: bool):
+    """Tracker.reset's (frame, pose), checked before anything is forgotten: both or neither; the
+    frame prepared (checked, undistorted) unless `prepared`; the pose in front of the camera and
+    nearer than 50 m (rbot.geometry.check_entering_pose), except from rbot's own callers (prepared:
+    MultiTracker, initialize), where a body behind the camera stays unset."""
+    if frame is None and T_camera_body is not None:
+        raise InputError("reset(None, T_camera_body): the colour model is learnt from a frame at that pose; "
+                         "pass reset(frame, T_camera_body), or reset() to forget everything")
+    if frame is None:
+        return None, None
+    if T_camera_body is None:
+        raise InputError("reset(frame, T_camera_body) needs the pose together with the frame")
+    if prepared:
+        return frame, check_pose(T_camera_body)
+    return tracker.prepare_frame(frame), check_entering_pose(T_camera_body)
 
 
 class Tracker:
@@ -251,19 +268,7 @@ class Tracker:
     def reset(self, frame=None, T_camera_body=None, _prepared: bool = False) -> None:
         """Forget the colour model, the velocity and the last good pose; with a frame and pose,
         re-initialise the colour model from them (validated before anything is forgotten)."""
-        if frame is None and T_camera_body is not None:
-            raise InputError("reset(None, T_camera_body): the colour model is learnt from a frame at that pose; "
-                             "pass reset(frame, T_camera_body), or reset() to forget everything")
-        if frame is not None:
-            if T_camera_body is None:
-                raise InputError("reset(frame, T_camera_body) needs the pose together with the frame")
-            frame = frame if _prepared else self.prepare_frame(frame)
-            if _prepared:  # rbot's own callers (MultiTracker, initialize): a body behind the camera stays unset
-                T = check_pose(T_camera_body)
-            else:  # in front of the camera and nearer than 50 m (a translation in mm is refused)
-                from .corrections import check_entering_pose
-
-                T = check_entering_pose(T_camera_body)
+        frame, T = _checked_reset(self, frame, T_camera_body, _prepared)
         self.histograms.reset()
         self.motion.reset()
         self._last_good = None
@@ -296,17 +301,9 @@ class Tracker:
         """The last pose that was not lost (4x4 copy), or None."""
         return None if self._last_good is None else self._last_good.copy()
 
-    @property
-    def profile(self) -> bool:
-        return self.timers.enabled
-
-    @profile.setter
-    def profile(self, on: bool) -> None:
-        self.timers.enabled = bool(on)
-
-    @property
-    def stage_ms(self) -> dict:
-        return self.timers.ms
+    profile = property(lambda self: self.timers.enabled, lambda self, on: setattr(self.timers, "enabled", bool(on)),
+                       doc="True: TrackResult.timings_ms holds each stage's time (benchmarks); off by default")
+    stage_ms = property(lambda self: self.timers.ms, doc="the last frame's time per stage (ms), with profile on")
 
 
 def body_and_templates(mesh, unit_in_metres=1.0, template_config=None, cache=True, T_body_mesh=None,
@@ -318,7 +315,8 @@ def body_and_templates(mesh, unit_in_metres=1.0, template_config=None, cache=Tru
     import trimesh
 
     from .body import Body
-    from .templates import TemplateConfig, cached_templates, load_or_generate
+    from .template_cache import cached_templates, load_or_generate
+    from .templates import TemplateConfig
 
     if isinstance(mesh, Body):
         body = mesh

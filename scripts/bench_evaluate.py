@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from rbot.bench.protocol import evaluate
+from rbot.bench.evaluate import evaluate
 from rbot.cli.evaluate import ScorerFactory, TrackerFactory
 from rbot.config import TRACK_DEFAULTS
 

@@ -29,7 +29,7 @@ from rbot.bench.render import Renderer
 from rbot.bench.sequence import MovingBackground
 from rbot.config import TRACK_DEFAULTS
 from rbot.geometry import exp_so3
-from rbot.templates import cached_templates
+from rbot.template_cache import cached_templates
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = {"defaults": dict(TRACK_DEFAULTS), "plain": {}}

@@ -18,7 +18,7 @@ import cv2  # noqa: E402
 
 from rbot import RBOT_INTRINSICS, Body, Intrinsics, TemplateConfig, Tracker  # noqa: E402
 from rbot.geometry import exp_so3  # noqa: E402
-from rbot.templates import cached_templates  # noqa: E402
+from rbot.template_cache import cached_templates  # noqa: E402
 from rbot.undistort import Undistorter  # noqa: E402
 
 cv2.setNumThreads(1)

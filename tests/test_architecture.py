@@ -89,3 +89,55 @@ def test_tracker_backend_still_compares_equal_to_its_name(templates_cache):
     tr = Tracker(t, Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128), TrackerConfig(lines=dict(n_lines=60)),
                  backend="numpy")
     assert tr.backend == "numpy" and tr.backend != "numba" and tr.backend.name == "numpy"
+
+
+def import_graph() -> dict:
+    """{module: the rbot modules it imports, lazy imports included}; package __init__ modules left
+    out (they gather names for users and import everything below them)."""
+    def name(p):
+        return ".".join(p.relative_to(PKG.parent).with_suffix("").parts)
+
+    files = {name(p): p for p in PKG.rglob("*.py") if p.name != "__init__.py"}
+    return {m: sorted({i for i in imported_modules(p) if i in files and i != m}) for m, p in files.items()}
+
+
+def cycles(graph: dict) -> list:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycles():
+    found = cycles(import_graph())
+    assert not found, f"import cycles (lazy imports count): {found}"
+
+
+def test_the_cycle_check_sees_a_cycle():
+    assert cycles({"a": ["b"], "b": ["c"], "c": ["a"], "d": ["a"]}) == [["a", "b", "c"]]
+    assert cycles({"a": ["b"], "b": []}) == []
+    assert "rbot.tracker" in import_graph()["rbot.multi"]  # the graph holds real edges

@@ -9,7 +9,8 @@ import trimesh
 from conftest import MESHES
 
 from rbot import Body, InputError, Intrinsics, MeshError, TemplateConfig, load_or_generate
-from rbot.bench.dataset import RbotDataset, detect_format, read_frame, write_camera, write_frame, write_poses
+from rbot.bench.dataset import RbotDataset, read_frame, write_camera, write_frame, write_poses
+from rbot.bench.layouts import detect_format
 from rbot.errors import DatasetError
 from rbot.geometry import exp_so3
 from rbot.io import read_camera_file, read_pose_file

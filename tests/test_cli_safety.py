@@ -170,7 +170,8 @@ def test_S11_output_on_a_read_only_filesystem(capsys):
 
 def test_S12_unusable_home_for_the_cache(tmp_path, monkeypatch, capsys):
     from rbot import Body
-    from rbot.templates import TemplateConfig, cached_templates
+    from rbot.template_cache import cached_templates
+    from rbot.templates import TemplateConfig
 
     (tmp_path / "home").write_text("a file, not a folder")
     monkeypatch.delenv("RBOT_CACHE", raising=False)

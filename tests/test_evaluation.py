@@ -4,7 +4,8 @@ import numpy as np
 from test_dataset import _tiny_dataset
 
 from rbot.bench.dataset import RbotDataset, write_poses
-from rbot.bench.protocol import StaticTracker, evaluate, run_sequence
+from rbot.bench.evaluate import evaluate
+from rbot.bench.protocol import StaticTracker, run_sequence
 from rbot.bench.report import markdown_table
 
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from test_real_inputs import MESHES
 
-from rbot.bench.protocol import evaluate
+from rbot.bench.evaluate import evaluate
 from rbot.cli.evaluate import ScorerFactory, TrackerFactory
 from rbot.errors import InputError
 from rbot.templates import TemplateConfig

@@ -23,8 +23,9 @@ from rbot import (
 )
 from rbot.bench.dataset import RbotDataset, read_camera, read_poses, write_camera, write_frame, write_poses
 from rbot.errors import DatasetError
+from rbot.frames import FrameSource
 from rbot.geometry import ROTATION_TOLERANCE, check_pose, exp_so3
-from rbot.io import FrameSource, read_camera_file, read_pose_file
+from rbot.io import read_camera_file, read_pose_file
 
 CAM = Intrinsics(160.0, 160.0, 79.5, 63.5, 160, 128)
 RBOT_CAMERA_BYTES = b"fx\t fy\t cx\t cy\t k1\t k2\t p1\t p2\n650.048\t647.183\t324.328\t257.323\t0\t0\t0\t0\n"
@@ -292,7 +293,7 @@ def test_R18_every_single_bit_flip_gives_a_template_file_error(tmp_path, small_t
 
 
 def test_R19_corrupted_cache_is_regenerated_named_file_refused(tmp_path, small_templates, monkeypatch):
-    from rbot.templates import cached_templates, default_cache_path
+    from rbot.template_cache import cached_templates, default_cache_path
 
     body, t, path = small_templates
     cfg = t.config
@@ -416,7 +417,7 @@ def test_R28_multitracker_reset_arguments(templates_cache):
 def test_R29_unwritable_cache_warns_and_still_tracks(tmp_path, monkeypatch, capsys):
     import os
 
-    from rbot.templates import cached_templates
+    from rbot.template_cache import cached_templates
 
     ro = tmp_path / "ro"
     ro.mkdir()
@@ -642,7 +643,7 @@ def test_R44_camera_json_with_distortion_and_K(tmp_path):
 # ---------------------------------------------------------------------------------------- dataset formats
 def test_R45_bcot_files_as_published(tmp_path):
     from rbot.bench.bcot import BcotDataset
-    from rbot.bench.dataset import detect_format
+    from rbot.bench.layouts import detect_format
 
     root = tmp_path / "BCOT"
     seq = root / "scene_a" / "cat"
@@ -674,7 +675,7 @@ def test_R45_bcot_files_as_published(tmp_path):
 
 def test_R46_bop_files_as_published(tmp_path):
     from rbot.bench.bop import BopDataset
-    from rbot.bench.dataset import detect_format
+    from rbot.bench.layouts import detect_format
 
     root = tmp_path / "ycbv"
     scene = root / "test" / "000048"
@@ -725,7 +726,7 @@ def test_R47_rbot_bcot_and_bop_give_the_same_scores(rendered_rbot, tmp_path):
     errors are identical."""
     from rbot.bench.bcot import write_bcot_sequence
     from rbot.bench.bop import write_bop_scene
-    from rbot.bench.protocol import evaluate
+    from rbot.bench.evaluate import evaluate
     from rbot.cli import make_tracker_factory
 
     src = RbotDataset(rendered_rbot)

@@ -129,7 +129,7 @@ def test_track_from_a_box(tmp_path, capsys):
     from rbot.bench.render import Renderer
     from rbot.bench.sequence import MovingBackground, random_trajectory
     from rbot.method import Projection
-    from rbot.templates import cached_templates
+    from rbot.template_cache import cached_templates
 
     body = Body.from_file(MESHES / "drill.obj", 1.0)
     poses = random_trajectory(6, seed=2, diameter=body.diameter, intrinsics=RCAM)

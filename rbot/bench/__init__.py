@@ -3,9 +3,12 @@ protocol, metrics and reports. Import it only where needed (`import rbot` does n
 
     rbot.bench.render     off-screen rendering (pyrender on OSMesa; the only OpenGL module)
     rbot.bench.sequence   RBOT-style trajectories, backgrounds, variants; write_sequence
-    rbot.bench.dataset    the dataset interface, the RBOT layout, format detection (open_dataset)
+    rbot.bench.dataset    the dataset interface and the RBOT layout
+    rbot.bench.layouts    which layout a root is in, and its reader (open_dataset)
     rbot.bench.bcot       the BCOT layout;  rbot.bench.bop: the BOP layout
-    rbot.bench.protocol   the RBOT protocol (with or without resets) over any tracker
+    rbot.bench.protocol   the RBOT protocol (with or without resets) over any tracker, per sequence
+    rbot.bench.parallel   where the runs execute (this process, worker processes, a Dask cluster)
+    rbot.bench.evaluate   evaluate(): a dataset's sequences, run and reported
     rbot.bench.metrics    pose errors, RBOT success, ADD / ADD-S, OPT AUC
     rbot.bench.report     tables, CSV / JSON, plots
 

@@ -1,4 +1,4 @@
-"""RBOT dataset layout: reading and writing; format detection for the RBOT, BCOT and BOP readers.
+"""RBOT dataset layout: reading and writing, and the Dataset interface the BCOT and BOP readers share.
 
     <root>/camera_calibration.txt   header line, then fx fy cx cy k1 k2 p1 p2 (tab-separated; cx, cy
                                     in RBOT's convention: pixel centres at integer + 0.5; image size
@@ -292,37 +292,3 @@ class RbotDataset(Dataset):
         if variant not in VARIANTS:
             raise DatasetError(f"unknown variant {variant!r}; use one of {VARIANTS}")
         return read_frame(self.frame_path(obj, variant, i), self.camera)
-
-
-FORMATS = ("rbot", "bcot", "bop")
-
-
-def detect_format(root) -> str:
-    """'rbot', 'bcot' or 'bop' from the files in a dataset root."""
-    root = check_root(root)
-    if (root / "poses_first.txt").is_file():
-        return "rbot"
-    subdirs = [d for d in root.iterdir() if d.is_dir()]
-    if any((d / "K.txt").is_file() for d in subdirs):
-        return "bcot"
-    if any((d / "scene_gt.json").is_file() for d in subdirs) or any(
-            (s / "scene_gt.json").is_file() for d in subdirs for s in d.iterdir() if s.is_dir()):
-        return "bop"
-    raise DatasetError(f"{root} is in no dataset layout rbot reads: RBOT has poses_first.txt, BCOT has "
-                       "<scene>/K.txt, BOP has [<split>/]<scene>/scene_gt.json")
-
-
-def open_dataset(root, format: str = "auto"):
-    """The dataset at `root` in the RBOT, BCOT or BOP layout (format 'auto' detects it)."""
-    fmt = detect_format(root) if format == "auto" else format
-    if fmt == "rbot":
-        return RbotDataset(root)
-    if fmt == "bcot":
-        from .bcot import BcotDataset
-
-        return BcotDataset(root)
-    if fmt == "bop":
-        from .bop import BopDataset
-
-        return BopDataset(root)
-    raise InputError(f"unknown dataset format {format!r}; use auto, {', '.join(FORMATS)}")

@@ -34,7 +34,7 @@ class RunTask:
 
 def run_task(task: RunTask):
     """One (object, variant) run, in whichever process executes it: a protocol.RunResult."""
-    from .dataset import open_dataset
+    from .layouts import open_dataset
     from .protocol import run_sequence
 
     ds = open_dataset(task.root, task.format)
@@ -53,11 +53,11 @@ def check_execution(workers: int = 1, scheduler: str | None = None) -> None:
         if not isinstance(scheduler, str) or not scheduler.strip():
             raise InputError(f"scheduler must be a Dask scheduler address such as tcp://127.0.0.1:8786, "
                              f"got {scheduler!r}")
-        try:
-            import distributed  # noqa: F401
-        except ImportError:
+        import importlib.util
+
+        if importlib.util.find_spec("distributed") is None:
             raise InputError("--scheduler needs Dask distributed: pip install 'dask[distributed]' "
-                             "(or pip install 'rbot[cluster]')") from None
+                             "(or pip install 'rbot[cluster]')")
         check_scheduler_address(scheduler)
 
 

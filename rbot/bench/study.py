@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .dataset import open_dataset
+from .layouts import open_dataset
 from .protocol import MODELED, check_run_arguments, sequences
 
 PROTOCOLS = ("rbot", "no-resets")

@@ -26,7 +26,7 @@ class TrackerFactory:
         self.__dict__.update(state, _cache={})
 
     def templates_of(self, ds, path, name):
-        from ..templates import cached_templates
+        from ..template_cache import cached_templates
 
         if path not in self._cache:
             b = dataset_body(path, self.mesh_unit if self.mesh_unit is not None else ds.mesh_unit, name)
@@ -213,9 +213,11 @@ def make_scorer_factory(mesh_unit=None, symmetry=None):
 def run(args) -> int:
     import numpy as np
 
-    from ..bench.dataset import VARIANTS, open_dataset
+    from ..bench.dataset import VARIANTS
+    from ..bench.evaluate import evaluate
+    from ..bench.layouts import open_dataset
     from ..bench.parallel import check_execution
-    from ..bench.protocol import MODELED, evaluate, sequences
+    from ..bench.protocol import MODELED, sequences
     from ..bench.report import markdown_table
     from ..errors import InputError
 

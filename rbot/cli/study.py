@@ -33,8 +33,8 @@ def add_parser(sub):
 
 
 def parse_grid(items) -> dict:
-    """{'histograms.n_bins': [16, 32]} from ['histograms.n_bins=16,32']; a value list in JSON ('scales=[[5,2],[4,1]]') is
-    taken as the list of values. Field names and values are checked by the caller."""
+    """{'histograms.n_bins': [16, 32]} from ['histograms.n_bins=16,32']; a value list in JSON
+    ('lines.scales=[[5,2],[4,1]]') is taken as the list of values. Field names and values are checked by the caller."""
     from ..errors import InputError
 
     axes = {}
@@ -92,7 +92,7 @@ def run(args) -> int:
                          "--set value; give each field in one of them")
     symmetry = parse_symmetry(args.symmetry)
     if symmetry:
-        from ..bench.dataset import open_dataset
+        from ..bench.layouts import open_dataset
 
         check_symmetry_bodies(symmetry, [open_dataset(r) for r in args.roots], args.mesh_unit)
     scorer = ScorerFactory(args.mesh_unit, symmetry) if symmetry else None

@@ -53,12 +53,12 @@ MAX_CORRECTION_FRAMES = 120  # frames kept for late corrections at most (~1 MB e
 def read_detections(path, intrinsics=None) -> dict:
     """{available_at: [detection, ...]} from a JSON-lines file of {"frame": i, "T_camera_body": 4x4}
     or {"frame": i, "box": [x, y, w, h]} (optional "available_at": j >= i); every line checked: a
-    pose as every pose that enters the tracker (rbot.corrections.check_entering_pose), a box as
+    pose as every pose that enters the tracker (rbot.geometry.check_entering_pose), a box as
     Tracker.initialize checks it in the image of `intrinsics` (when given)."""
     import json
 
-    from ..corrections import check_entering_pose
     from ..errors import InputError
+    from ..geometry import check_entering_pose
     from ..io import read_text
     from ..pose_search import check_box
 

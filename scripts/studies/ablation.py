@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rbot.bench.protocol import evaluate
+from rbot.bench.evaluate import evaluate
 from rbot.bench.report import IOU_WRONG, loss_counts
 from rbot.cli import make_tracker_factory
 from rbot.cli.evaluate import make_scorer_factory, parse_symmetry

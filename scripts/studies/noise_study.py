@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rbot.bench.protocol import evaluate
+from rbot.bench.evaluate import evaluate
 from rbot.cli import BUNDLED, centred_body, make_tracker_factory
 from rbot.config import TRACK_DEFAULTS
 
