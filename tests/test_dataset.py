@@ -57,7 +57,8 @@ def _tiny_dataset(root, n=4, size=(32, 24)):
     (root / "obj" / "obj.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     rng = np.random.default_rng(0)
     for i in range(n):
-        write_frame(root / "obj" / "frames" / f"a_regular{i:04d}.png", rng.integers(0, 255, (size[1], size[0], 3), np.uint8))
+        write_frame(root / "obj" / "frames" / f"a_regular{i:04d}.png",
+                    rng.integers(0, 255, (size[1], size[0], 3), np.uint8))
     return cam
 
 

@@ -75,7 +75,8 @@ def test_R1_real_rbot_camera_file(tmp_path):
 
 
 def test_R2_rbot_camera_distortion_and_size_from_frames(tmp_path):
-    (tmp_path / "camera_calibration.txt").write_text("fx fy cx cy k1 k2 p1 p2\n100\t100\t40.5\t30.5\t-0.1\t0.01\t0\t0\n")
+    (tmp_path / "camera_calibration.txt").write_text("fx fy cx cy k1 k2 p1 p2\n"
+                                                     "100\t100\t40.5\t30.5\t-0.1\t0.01\t0\t0\n")
     write_poses(tmp_path / "poses_first.txt", np.stack([pose(0.5)] * 3))
     (tmp_path / "o" / "frames").mkdir(parents=True)
     (tmp_path / "o" / "o.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
@@ -319,7 +320,8 @@ def test_R20_named_file_of_another_mesh_is_not_overwritten(tmp_path, small_templ
     named = tmp_path / "my_part.npz"
     named.write_bytes(path.read_bytes())
     with pytest.raises(TemplateFileError, match="another mesh"):
-        Tracker.from_mesh(MESHES / "lbracket.obj", CAM, 1.0, TrackerConfig(lines=dict(n_lines=30)), t.config, cache=named)
+        Tracker.from_mesh(MESHES / "lbracket.obj", CAM, 1.0, TrackerConfig(lines=dict(n_lines=30)), t.config,
+                          cache=named)
     assert named.read_bytes() == path.read_bytes()
 
 
@@ -636,7 +638,8 @@ def test_R44_camera_json_with_distortion_and_K(tmp_path):
                                                  "height": 480, "dist_coeffs": [0.1, -0.05, 0, 0]}))
     cam = read_camera_file(tmp_path / "c.json")
     assert cam.distortion == (0.1, -0.05, 0.0, 0.0) and cam.cx == 320
-    (tmp_path / "c.yaml").write_text("fx: 600\nfy: 600\ncx: 320\ncy: 240\nwidth: 640\nheight: 480\nk1: 0.1\nk2: -0.05\n")
+    (tmp_path / "c.yaml").write_text("fx: 600\nfy: 600\ncx: 320\ncy: 240\n"
+                                     "width: 640\nheight: 480\nk1: 0.1\nk2: -0.05\n")
     assert read_camera_file(tmp_path / "c.yaml").distortion == (0.1, -0.05, 0.0, 0.0)
 
 
@@ -763,6 +766,7 @@ def test_R48_evaluate_cli_on_bcot_and_bop(rendered_rbot, tmp_path, capsys):
     src = RbotDataset(rendered_rbot)
     frames = [src.frame_path("house", "a_regular", i) for i in range(src.n_frames)]
     write_bcot_sequence(tmp_path / "bcot", "s1", "house", src.camera, src.poses_first, frames, src.mesh_path("house"))
-    assert main(["evaluate", str(tmp_path / "bcot"), "--preset", "static", "--quiet", "--out", str(tmp_path / "r")]) == 0
+    assert main(["evaluate", str(tmp_path / "bcot"), "--preset", "static", "--quiet",
+                 "--out", str(tmp_path / "r")]) == 0
     assert "| house |" in capsys.readouterr().out
     assert (tmp_path / "r" / "report.md").is_file()

@@ -108,7 +108,8 @@ def test_noise_order_and_level(tmp_path):
         write_sequence(root, {"house": body}, occ, SequenceSpec(n_frames=2, variants=("c_noisy", "b_dynamiclight"),
                                                                  intrinsics=cam, blur_sigma=1.0, **kw), progress=False)
         ds = RbotDataset(root)
-        frames[name] = (ds.frame("house", "c_noisy", 1).astype(float), ds.frame("house", "b_dynamiclight", 1).astype(float))
+        frames[name] = (ds.frame("house", "c_noisy", 1).astype(float),
+                        ds.frame("house", "b_dynamiclight", 1).astype(float))
     assert np.abs(frames["clean"][0] - frames["clean"][1]).max() <= 1  # sigma 0: no noise
     resid = {k: (v[0] - frames["clean"][1]).std() for k, v in frames.items() if k != "clean"}
     assert resid["before"] > 20 > resid["after"] > 5  # noise on top stays sharp; blurred noise is weaker

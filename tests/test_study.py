@@ -46,22 +46,26 @@ def test_study_runs_every_combination_and_resumes(four_runs, tmp_path):  # noqa:
     out = tmp_path / "study"
     kw = dict(variants=["a_regular"], max_frames=4, progress=False)
     f1 = Counting()
-    done = run_study(out, [four_runs], {"confidence.lost_threshold": [0.4, 0.5]}, f1, protocols=["rbot", "no-resets"], **kw)
+    done = run_study(out, [four_runs], {"confidence.lost_threshold": [0.4, 0.5]}, f1,
+                     protocols=["rbot", "no-resets"], **kw)
     assert len(done) == 4 and len(f1.calls) == 4
     table = (out / "study.md").read_text()
-    assert "confidence.lost_threshold=0.4" in table and "confidence.lost_threshold=0.5" in table and "no resets" in table
+    assert ("confidence.lost_threshold=0.4" in table and "confidence.lost_threshold=0.5" in table
+            and "no resets" in table)
     for name in ("study.csv", "study.png"):
         assert (out / name).stat().st_size > 0
     # started again with one more value: only the new configuration runs
     f2 = Counting()
-    done = run_study(out, [four_runs], {"confidence.lost_threshold": [0.4, 0.5, 0.6]}, f2, protocols=["rbot", "no-resets"], **kw)
+    done = run_study(out, [four_runs], {"confidence.lost_threshold": [0.4, 0.5, 0.6]}, f2,
+                     protocols=["rbot", "no-resets"], **kw)
     assert len(done) == 6 and [c["confidence.lost_threshold"] for c in f2.calls] == [0.6, 0.6]
     # a damaged run file is done again, with a warning
     victim = sorted((out / "runs").glob("*.json"))[0]
     victim.write_text("{not json")
     f3 = Counting()
     with pytest.warns(UserWarning, match="damaged"):
-        run_study(out, [four_runs], {"confidence.lost_threshold": [0.4, 0.5, 0.6]}, f3, protocols=["rbot", "no-resets"], **kw)
+        run_study(out, [four_runs], {"confidence.lost_threshold": [0.4, 0.5, 0.6]}, f3,
+                  protocols=["rbot", "no-resets"], **kw)
     assert len(f3.calls) == 1 and json.loads(victim.read_text())["key"] == victim.stem
 
 
@@ -78,8 +82,8 @@ def test_a_failing_run_keeps_the_finished_ones(four_runs, tmp_path):  # noqa: F8
 
 def test_cli_study(four_runs, tmp_path, capsys):  # noqa: F811
     out = tmp_path / "s"
-    assert main(["study", str(four_runs), "--grid", "histograms.n_bins=8,16", "--variants", "a_regular", "--objects", "house",
-                 "--max-frames", "3", "--out", str(out), "--quiet", "--workers", "2"]) == 0
+    assert main(["study", str(four_runs), "--grid", "histograms.n_bins=8,16", "--variants", "a_regular",
+                 "--objects", "house", "--max-frames", "3", "--out", str(out), "--quiet", "--workers", "2"]) == 0
     text = capsys.readouterr().out
     assert "histograms.n_bins=8" in text and "histograms.n_bins=16" in text and "2 runs" in text
     # refused before any work: unknown field, bad value, bad protocol, bad workers

@@ -67,7 +67,8 @@ def test_track_a_rendered_mp4(tmp_path):
                "--n-divides", "3", "--quiet", "--set", "lines.n_lines=150"])
     assert rc == 0
     other = [json.loads(line) for line in (tmp_path / "set" / "poses.jsonl").read_text().splitlines()]
-    moved = [np.abs(np.array(a["T_camera_body"]) - np.array(b["T_camera_body"])).max() for a, b in zip(rows[1:], other[1:])]
+    moved = [np.abs(np.array(a["T_camera_body"]) - np.array(b["T_camera_body"])).max()
+             for a, b in zip(rows[1:], other[1:])]
     assert len(other) == 12 and max(moved) > 1e-6
     errs = [pose_errors(np.array(r["T_camera_body"]), T) for r, T in zip(other, poses)]
     assert sum(e[0] < 0.05 and e[1] < 5 for e in errs) >= 10
@@ -76,9 +77,11 @@ def test_track_a_rendered_mp4(tmp_path):
 def test_track_errors(tmp_path, capsys):
     write_camera_file(tmp_path / "cam.json", CAM)
     rc = main(["track", str(tmp_path / "none.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
-               str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "a.json"), "--init-pose", str(tmp_path / "b.json")])
+               str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "a.json"),
+               "--init-pose", str(tmp_path / "b.json")])
     assert rc == 1 and "one pose per mesh" in capsys.readouterr().err
-    for bad, says in (("no_such_field=1", "unknown parameter"), ("optimizer.n_global_iterations=9", "n_global_iterations"),
+    for bad, says in (("no_such_field=1", "unknown parameter"),
+                      ("optimizer.n_global_iterations=9", "n_global_iterations"),
                       ("n_lines=100", "named 'lines.n_lines'")):
         rc = main(["track", str(tmp_path / "none.mp4"), "--mesh", str(MESHES / "drill.obj"), "--camera",
                    str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "a.json"), "--set", bad,
@@ -152,22 +155,26 @@ def test_track_from_a_box(tmp_path, capsys):
     errs = [pose_errors(np.array(row["T_camera_body"]), T) for row, T in zip(rows, poses)]
     assert len(rows) == 6 and all(e[0] < 0.02 and e[1] < 5 for e in errs), errs
     # another system's output: a late pose for frame 1 arriving at frame 3, a box of frame 4, an empty box of 5
-    dets = [{"frame": 1, "available_at": 3, "T_camera_body": poses[1].tolist()}, {"frame": 4, "box": true_box(poses[4])}, {"frame": 5, "box": [5, 5, 90, 70]},
+    dets = [{"frame": 1, "available_at": 3, "T_camera_body": poses[1].tolist()},
+        {"frame": 4, "box": true_box(poses[4])}, {"frame": 5, "box": [5, 5, 90, 70]},
         {"frame": 2, "available_at": 5, "T_camera_body": poses[2].tolist()}]  # older than the restart at 4
     (tmp_path / "dets.jsonl").write_text("\n".join(json.dumps(d) for d in dets) + "\n")
     capsys.readouterr()
-    assert main(base + ["--init-box", box, "--detections", str(tmp_path / "dets.jsonl"), "--out", str(tmp_path / "d")]) == 0
+    assert main(base + ["--init-box", box, "--detections", str(tmp_path / "dets.jsonl"),
+                        "--out", str(tmp_path / "d")]) == 0
     err = capsys.readouterr().err
     assert "frame 5: no body found in the box" in err  # reported; tracking went on
     assert "correction for frame 2 not applied: it is older than the restart at frame 4" in err
     rows = [json.loads(line) for line in (tmp_path / "d" / "poses.jsonl").read_text().splitlines()]
     errs = [pose_errors(np.array(row["T_camera_body"]), T) for row, T in zip(rows, poses)]
     assert len(rows) == 6 and all(e[0] < 0.02 and e[1] < 5 for e in errs), errs
-    for bad, msg in (("{not json", "not JSON"), ('{"frame": 1}', "either"), ('{"frame": -1, "box": [1, 2, 3, 4]}', "frame"),
+    for bad, msg in (("{not json", "not JSON"), ('{"frame": 1}', "either"),
+                     ('{"frame": -1, "box": [1, 2, 3, 4]}', "frame"),
                      ('{"frame": 2, "available_at": 1, "box": [1, 2, 30, 40]}', "available_at"),
                      ('{"frame": 1, "box": [1, 2]}', "x, y, w, h"), ('{"frame": 1, "T_camera_body": [[1]]}', "4x4")):
         (tmp_path / "bad.jsonl").write_text(bad + "\n")
-        assert main(base + ["--init-box", box, "--detections", str(tmp_path / "bad.jsonl"), "--out", str(tmp_path / "b")]) == 1
+        assert main(base + ["--init-box", box, "--detections", str(tmp_path / "bad.jsonl"),
+                            "--out", str(tmp_path / "b")]) == 1
         assert msg in capsys.readouterr().err, bad
     assert main(base + ["--init-box", "5,5,90,70", "--out", str(tmp_path / "empty")]) == 1
     assert "no body found in --init-box" in capsys.readouterr().err
@@ -201,7 +208,8 @@ def test_a_correction_applied_against_a_confident_track_is_said_on_stderr(capsys
     ok = CorrectionResult(True, T, "", 0.052, 31.4, retracked=True, disagreed=True)
     out, restart = _apply_detection(Fake(ok), None, ("pose", 7, T), 17, ["old"], 0)
     assert out == [("refined", T)] and restart == 0
-    assert "frame 17: correction for frame 7 applied against a confident track (5.2 cm / 31.4 deg" in capsys.readouterr().err
+    assert ("frame 17: correction for frame 7 applied against a confident track (5.2 cm / 31.4 deg"
+            in capsys.readouterr().err)
     no = CorrectionResult(False, T, "it disagrees with a confident track", 0.1, 2.0, disagreed=True)
     assert _apply_detection(Fake(no), None, ("pose", 7, T), 17, ["old"], 0) == (["old"], 0)
     assert "correction for frame 7 not applied: it disagrees" in capsys.readouterr().err
