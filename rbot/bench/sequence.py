@@ -18,6 +18,9 @@ RBOT_MEAN_ROTATION_STEP_DEG = 7.1
 RBOT_DEPTH_RANGE_M = (0.45, 1.08)
 RBOT_BORDER_FRACTION = 0.05
 OCCLUDER_DISTANCE_M = 0.15
+#: the background picture's plane (RGB-D sequences): distance on the optical axis, tilt
+BACKGROUND_DEPTH_M = (1.8, 2.8)
+BACKGROUND_TILT_DEG = (10.0, 25.0)
 
 
 def _smooth_noise(rng, n, dims, width):
@@ -188,6 +191,13 @@ class MovingBackground:
         self.cy = ch / 2 + m[:, 1] * (ch - H) * 0.18
         self.angle = m[:, 2] * 4.0
         self.zoom = 1.0 + 0.05 * m[:, 3]
+        # the plane the picture sits on (depth only; its own generator leaves the colours as they were)
+        prng = np.random.default_rng([seed, 78])
+        tilt, azimuth = np.radians(prng.uniform(*BACKGROUND_TILT_DEG)), prng.uniform(0.0, 2 * np.pi)
+        self.plane_normal = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
+        self.plane_distance = float(prng.uniform(*BACKGROUND_DEPTH_M))  # along the optical axis (m)
+        self.intrinsics = intrinsics
+        self._depth = None
 
     def frame(self, i: int) -> np.ndarray:
         import cv2
@@ -196,6 +206,20 @@ class MovingBackground:
         M = cv2.getRotationMatrix2D((float(self.cx[i]), float(self.cy[i])), float(self.angle[i]), float(self.zoom[i]))
         M[:, 2] += [W / 2 - self.cx[i], H / 2 - self.cy[i]]
         return cv2.warpAffine(self.canvas, M, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+
+    def depth(self, i: int) -> np.ndarray:
+        """(H, W) float32 depth (m) of the picture's plane in frame i: a plane fixed per seed,
+        BACKGROUND_DEPTH_M away on the optical axis and tilted by BACKGROUND_TILT_DEG, so that the
+        background has a depth (a depth image with nothing behind the object is unrealistically easy)."""
+        if self._depth is None:
+            c, (W, H) = self.intrinsics, self.size
+            rx = (np.arange(W) - c.cx) / c.fx
+            ry = (np.arange(H) - c.cy) / c.fy
+            n = self.plane_normal
+            z = self.plane_distance * n[2] / (n[0] * rx[None, :] + n[1] * ry[:, None] + n[2])
+            self._depth = z.astype(np.float32)
+            self._depth.flags.writeable = False
+        return self._depth.copy()
 
 
 # ---------------------------------------------------------------------------- lighting
@@ -315,18 +339,48 @@ def _other_poses(path: Path, poses: np.ndarray) -> bool:
     return rows.shape != new.shape or not np.array_equal(rows, new)
 
 
+def frame_images(spec: SequenceSpec, i: int, background, r1, r2, pose, occ_pose, light) -> tuple[dict, dict]:
+    """Frame i of every variant of spec: {variant: (H, W, 3) uint8 as written (after the camera blur)}
+    and {variant: (H, W) float32 rendered depth (m, 0 where empty; the occluder's in d_occlusion)}.
+    r1 renders the body, r2 the body and the occluder (None without d_occlusion)."""
+    import cv2
+
+    out, depth = {}, {}
+    if "a_regular" in spec.variants:
+        res = r1.render([pose], _lighting("fixed", i, None), background, masks=False)
+        out["a_regular"], depth["a_regular"] = res.rgb, res.depth
+    if "b_dynamiclight" in spec.variants or "c_noisy" in spec.variants:
+        res = r1.render([pose], _lighting("dynamic", i, light), background, masks=False)
+        dyn = res.rgb
+        out["b_dynamiclight"], depth["b_dynamiclight"] = dyn, res.depth
+        if "c_noisy" in spec.variants:
+            nrng = np.random.default_rng([spec.seed, 99, i])
+            clean = dyn
+            if spec.noise_order == "blur_then_noise" and spec.blur_sigma > 0:
+                clean = cv2.GaussianBlur(dyn, (0, 0), spec.blur_sigma)
+            noisy = clean.astype(np.float32) + nrng.normal(0, spec.noise_sigma, dyn.shape).astype(np.float32)
+            out["c_noisy"], depth["c_noisy"] = np.clip(noisy, 0, 255).astype(np.uint8), res.depth
+    if r2 is not None:
+        res = r2.render([pose, occ_pose], _lighting("dynamic", i, light), background, masks=False)
+        out["d_occlusion"], depth["d_occlusion"] = res.rgb, res.depth
+    images = {}
+    for v in spec.variants:
+        img = out[v]
+        if spec.blur_sigma > 0 and not (v == "c_noisy" and spec.noise_order == "blur_then_noise"):
+            img = cv2.GaussianBlur(img, (0, 0), spec.blur_sigma)
+        images[v] = img
+    return images, {v: depth[v] for v in spec.variants}
+
+
 def render_body(task: _BodyRender, on_frame=None) -> int:
     """Render and write every frame of one object in every variant of task.spec; returns the
     number of frames rendered (frames already on disk are skipped)."""
-    import cv2
-
     from .dataset import write_frame
     from .render import Renderer
 
     spec, body, occluder, traj, occ, name = task.spec, task.body, task.occluder, task.traj, task.occ, task.name
     root, cam = Path(task.root), spec.intrinsics
     light = _dynamic_light_params(len(traj), spec.seed)
-    noise_rng_seed = [spec.seed, 99]
     d = root / name / "frames"
     d.mkdir(parents=True, exist_ok=True)
     for v in spec.variants:  # frames of an earlier rendering of other poses, or beyond the new count
@@ -345,28 +399,9 @@ def render_body(task: _BodyRender, on_frame=None) -> int:
             if on_frame is not None:
                 on_frame()
             continue
-        background = bg.frame(i)
-        out = {}
-        if "a_regular" in spec.variants:
-            out["a_regular"] = r1.render([traj[i]], _lighting("fixed", i, None), background, masks=False).rgb
-        if "b_dynamiclight" in spec.variants or "c_noisy" in spec.variants:
-            dyn = r1.render([traj[i]], _lighting("dynamic", i, light), background, masks=False).rgb
-            out["b_dynamiclight"] = dyn
-            if "c_noisy" in spec.variants:
-                nrng = np.random.default_rng(noise_rng_seed + [i])
-                clean = dyn
-                if spec.noise_order == "blur_then_noise" and spec.blur_sigma > 0:
-                    clean = cv2.GaussianBlur(dyn, (0, 0), spec.blur_sigma)
-                noisy = clean.astype(np.float32) + nrng.normal(0, spec.noise_sigma, dyn.shape).astype(np.float32)
-                out["c_noisy"] = np.clip(noisy, 0, 255).astype(np.uint8)
-        if r2 is not None:
-            out["d_occlusion"] = r2.render([traj[i], occ[i]], _lighting("dynamic", i, light), background,
-                                           masks=False).rgb
+        images, _ = frame_images(spec, i, bg.frame(i), r1, r2, traj[i], occ[i], light)
         for v, p in paths.items():
-            img = out[v]
-            if spec.blur_sigma > 0 and not (v == "c_noisy" and spec.noise_order == "blur_then_noise"):
-                img = cv2.GaussianBlur(img, (0, 0), spec.blur_sigma)
-            write_frame(p, img)
+            write_frame(p, images[v])
         n_done += 1
         if on_frame is not None:
             on_frame()
