@@ -4,6 +4,9 @@
     <root>/<split>/<scene>/scene_camera.json     image id (a string) -> {"cam_K": 9 numbers row-major, ...}
     <root>/<split>/<scene>/scene_gt.json         image id -> [{"obj_id", "cam_R_m2c" (9), "cam_t_m2c" (3, mm)}]
     <root>/<split>/<scene>/rgb/NNNNNN.png|.jpg
+    <root>/<split>/<scene>/depth/NNNNNN.png      16-bit; value x depth_scale (scene_camera.json, per image,
+                                                 1.0 when absent, as the BOP toolkit) = mm; 0 = no measurement
+    <root>/models/models_info.json               obj_id -> {"diameter" (mm), min_/size_ x y z, symmetries_*}
 
 Scenes may also sit directly under <root> (no split folder). K is used as written (OpenCV: pixel
 centres at integers). A sequence is one object in one scene, over the scene's images in id
@@ -74,7 +77,7 @@ class BopDataset(Dataset):
         self._scenes = {str(s.relative_to(self.root)): s for s in scenes}
         self._seq = {}      # (object, scene) -> (ids, rows (N, 12))
         self.skipped = []   # (object, scene, reason)
-        self._cams, self._poses = {}, {}
+        self._cams, self._poses, self._cam_json = {}, {}, {}
         for name, folder in self._scenes.items():
             self._index_scene(name, folder)
         why = "; ".join(f"{o} in {s}: {r}" for o, s, r in self.skipped[:5])
@@ -135,10 +138,7 @@ class BopDataset(Dataset):
         if scene not in self._cams:
             folder = self._scenes[scene]
             path = folder / "scene_camera.json"
-            cams = _load_json(path)
-            if not isinstance(cams, dict):
-                raise DatasetError(f"{path}: expected an object of image id -> camera")
-            cams = _by_image_id(path, cams)
+            cams = self._scene_cameras(scene)
             ids, _ = self._get(obj, scene)
             Ks = []
             for i in ids:
@@ -160,6 +160,16 @@ class BopDataset(Dataset):
             except InputError as exc:
                 raise DatasetError(f"{path}: {exc}") from None
         return self._cams[scene]
+
+    def _scene_cameras(self, scene: str) -> dict:
+        """{image id: camera object} of the scene's scene_camera.json, read once."""
+        if scene not in self._cam_json:
+            path = self._scenes[scene] / "scene_camera.json"
+            cams = _load_json(path)
+            if not isinstance(cams, dict):
+                raise DatasetError(f"{path}: expected an object of image id -> camera")
+            self._cam_json[scene] = _by_image_id(path, cams)
+        return self._cam_json[scene]
 
     def poses_of(self, obj: str, scene: str) -> np.ndarray:
         key = (obj, scene)
@@ -194,24 +204,143 @@ class BopDataset(Dataset):
     def frame(self, obj: str, scene: str, i: int) -> np.ndarray:
         return read_frame(self.frame_path(obj, scene, i), self.camera_of(obj, scene))
 
+    def depth_path(self, obj: str, scene: str, i: int) -> Path:
+        ids, _ = self._get(obj, scene)
+        return self._scenes[scene] / "depth" / f"{ids[i]:06d}.png"
+
+    def has_depth(self, obj: str, scene: str) -> bool:
+        """True when the scene has a depth/ image for the sequence's first image."""
+        return self.depth_path(obj, scene, 0).is_file()
+
+    def depth_scale_of(self, obj: str, scene: str, i: int) -> float:
+        """Millimetres per depth unit of image i (scene_camera.json's depth_scale; 1.0 when absent)."""
+        ids, _ = self._get(obj, scene)
+        path = self._scenes[scene] / "scene_camera.json"
+        c = self._scene_cameras(scene).get(ids[i])
+        if not isinstance(c, dict):
+            raise DatasetError(f"{path}: no camera for image {ids[i]}")
+        v = c.get("depth_scale", 1.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v > 0):
+            raise DatasetError(f"{path}: image {ids[i]}: depth_scale must be a positive number (mm per depth "
+                               f"unit), got {json.dumps(v)[:40]}")
+        return float(v)
+
+    def depth(self, obj: str, scene: str, i: int) -> np.ndarray:
+        """(H, W) float32 depth of frame i in metres, NaN where the image holds 0 (no measurement)."""
+        import cv2
+
+        path = self.depth_path(obj, scene, i)
+        if not path.is_file():
+            raise DatasetError(f"depth image not found: {path}")
+        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if raw is None:
+            raise DatasetError(f"cannot decode depth image {path}")
+        if raw.ndim != 2 or raw.dtype != np.uint16:
+            what = f"{raw.shape[2]} channels" if raw.ndim == 3 else "one channel"
+            raise DatasetError(f"{path}: a BOP depth image is one channel of 16 bits, this one has {what} of "
+                               f"{raw.dtype}")
+        cam = self.camera_of(obj, scene)
+        if raw.shape != cam.shape:
+            raise DatasetError(f"{path} is {raw.shape[1]}x{raw.shape[0]} but the colour frames are "
+                               f"{cam.width}x{cam.height}; depth must be registered to the colour image")
+        return decode_depth(raw, self.depth_scale_of(obj, scene, i))
+
+
+#: mm per depth unit in the depth images rbot writes: 0.1 mm, up to 6.5535 m
+DEPTH_SCALE = 0.1
+
+
+def encode_depth(depth_m, depth_scale: float = DEPTH_SCALE) -> np.ndarray:
+    """uint16 BOP depth (value x depth_scale = mm) of a depth in metres; NaN, <= 0, inf and depths
+    beyond 65535 units are 0 (no measurement)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        v = np.rint(np.asarray(depth_m, dtype=np.float64) * (1000.0 / depth_scale))
+        ok = np.isfinite(v) & (v > 0) & (v <= 65535)
+    return np.where(ok, v, 0).astype(np.uint16)
+
+
+def decode_depth(raw: np.ndarray, depth_scale: float) -> np.ndarray:
+    """(H, W) float32 metres of a uint16 BOP depth, NaN where 0."""
+    z = (raw.astype(np.float64) * (depth_scale / 1000.0)).astype(np.float32)
+    z[raw == 0] = np.nan
+    return z
+
+
+def write_depth(path, depth_m, depth_scale: float = DEPTH_SCALE) -> None:
+    """Write a depth (metres, NaN = none) as a 16-bit PNG in units of depth_scale mm, atomically."""
+    import cv2
+
+    from ..safefile import atomic_path
+
+    with atomic_path(path, what="depth image") as tmp:
+        if not cv2.imwrite(str(tmp), encode_depth(depth_m, depth_scale)):
+            raise DatasetError(f"cannot write {path}")
+
+
+def write_scene_info(folder, camera: Intrinsics, poses: np.ndarray, obj_id: int, depth_scale: float = 1.0) -> None:
+    """scene_camera.json (cam_K, depth_scale) and scene_gt.json (exact numbers, t in mm) of a scene
+    holding one object, images 0 .. len(poses) - 1."""
+    from ..io import atomic_write_text
+
+    folder = Path(folder)
+    K = camera.K.reshape(-1).tolist()
+    cams = {str(i): {"cam_K": K, "depth_scale": depth_scale} for i in range(len(poses))}
+    gts = {str(i): [{"cam_R_m2c": T[:3, :3].reshape(-1).tolist(), "cam_t_m2c": (T[:3, 3] / 0.001).tolist(),
+                     "obj_id": int(obj_id)}] for i, T in enumerate(poses)}
+    atomic_write_text(folder / "scene_camera.json", json.dumps(cams, indent=2))
+    atomic_write_text(folder / "scene_gt.json", json.dumps(gts, indent=2))
+
+
+def _diameter(vertices: np.ndarray) -> float:
+    """The largest distance between two vertices (BOP's diameter), over the convex hull's."""
+    import trimesh
+
+    try:
+        v = np.asarray(trimesh.Trimesh(vertices, process=False).convex_hull.vertices)
+    except Exception:  # flat or degenerate: all vertices
+        v = vertices
+    best = 0.0
+    for a in range(0, len(v), 512):
+        d = ((v[a:a + 512, None, :] - v[None, :, :]) ** 2).sum(axis=2)
+        best = max(best, float(d.max()))
+    return float(np.sqrt(best))
+
+
+def write_models(root, meshes: dict) -> None:
+    """models/obj_NNNNNN.ply (millimetres) and models/models_info.json of {obj_id: trimesh mesh in
+    metres}: diameter, bounding box (mm) and empty symmetries_continuous / symmetries_discrete."""
+    from ..io import atomic_write_text
+    from ..safefile import atomic_path
+
+    models = Path(root) / "models"
+    models.mkdir(parents=True, exist_ok=True)
+    info = {}
+    for oid, mesh in sorted(meshes.items()):
+        m = mesh.copy()
+        m.apply_scale(1000.0)
+        with atomic_path(models / f"obj_{int(oid):06d}.ply", what="model file") as tmp:
+            m.export(str(tmp))
+        v = np.asarray(m.vertices, dtype=np.float64)
+        lo, size = v.min(axis=0), v.max(axis=0) - v.min(axis=0)
+        info[str(int(oid))] = {"diameter": _diameter(v), "min_x": lo[0], "min_y": lo[1], "min_z": lo[2],
+                               "size_x": size[0], "size_y": size[1], "size_z": size[2],
+                               "symmetries_continuous": [], "symmetries_discrete": []}
+    atomic_write_text(models / "models_info.json", json.dumps(info, indent=2))
+
 
 def write_bop_scene(root, split: str, scene_id: int, obj_id: int, camera: Intrinsics, poses: np.ndarray,
                     frame_files, mesh_file=None, mesh_unit_in_metres: float = 0.001) -> Path:
     """Write one BOP scene holding one object: scene_camera.json, scene_gt.json (exact numbers, t
     in mm), rgb/NNNNNN.png (copied), and models/obj_NNNNNN.ply (from mesh_file, in millimetres)."""
-    from ..io import atomic_write_text
+    from ..safefile import atomic_path
 
     folder = Path(root) / split / f"{scene_id:06d}"
     (folder / "rgb").mkdir(parents=True, exist_ok=True)
-    K = camera.K.reshape(-1).tolist()
-    cams, gts = {}, {}
-    for i, (f, T) in enumerate(zip(frame_files, poses)):
-        shutil.copyfile(f, folder / "rgb" / f"{i:06d}.png")
-        cams[str(i)] = {"cam_K": K, "depth_scale": 1.0}
-        gts[str(i)] = [{"cam_R_m2c": T[:3, :3].reshape(-1).tolist(), "cam_t_m2c": (T[:3, 3] / 0.001).tolist(),
-                        "obj_id": int(obj_id)}]
-    atomic_write_text(folder / "scene_camera.json", json.dumps(cams, indent=2))
-    atomic_write_text(folder / "scene_gt.json", json.dumps(gts, indent=2))
+    frame_files = list(frame_files)[: len(poses)]
+    for i, f in enumerate(frame_files):
+        with atomic_path(folder / "rgb" / f"{i:06d}.png", what="frame") as tmp:
+            shutil.copyfile(f, tmp)
+    write_scene_info(folder, camera, poses[: len(frame_files)], obj_id)
     if mesh_file is not None:
         import trimesh
 
@@ -219,5 +348,6 @@ def write_bop_scene(root, split: str, scene_id: int, obj_id: int, camera: Intrin
         models.mkdir(exist_ok=True)
         m = trimesh.load(str(mesh_file), force="mesh", process=False)
         m.apply_scale(mesh_unit_in_metres / 0.001)
-        m.export(str(models / f"obj_{obj_id:06d}.ply"))
+        with atomic_path(models / f"obj_{obj_id:06d}.ply", what="model file") as tmp:
+            m.export(str(tmp))
     return folder

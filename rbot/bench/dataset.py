@@ -200,8 +200,8 @@ def check_root(root) -> Path:
 class Dataset:
     """What the evaluation sees of every dataset layout: objects, variants_of(obj), camera_of(obj,
     variant), poses_of(obj, variant) ((N, 4, 4) metres), n_frames_of, frame(obj, variant, i) and
-    frame_path, check_frames, mesh_path(obj), mesh_unit (metres per mesh unit); poses_second is the
-    occluder's trajectory where the layout has one (RBOT), else None."""
+    frame_path, check_frames, has_depth(obj, variant), mesh_path(obj), mesh_unit (metres per mesh
+    unit); poses_second is the occluder's trajectory where the layout has one (RBOT), else None."""
 
     format = ""
     mesh_unit = 0.001
@@ -212,6 +212,10 @@ class Dataset:
 
     def n_frames_of(self, obj: str, variant: str) -> int:
         return len(self.poses_of(obj, variant))
+
+    def has_depth(self, obj: str, variant: str) -> bool:
+        """True when the sequence has depth images (the BOP layout's depth/); a layout without depth: False."""
+        return False
 
     def check_frames(self, obj: str, variant: str, frames=None) -> None:
         """Raise DatasetError naming the first missing frame."""
