@@ -29,6 +29,10 @@ def add_render_sequence_parser(sub):
     p.add_argument("--workers", type=int, default=1, help="render the objects in N processes (the same frames)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="render them on a Dask cluster (the output folder must be shared by the workers)")
+    p.add_argument("--depth", action="store_true",
+                   help="RGB-D: write the BOP layout with depth/ images (one scene per object and variant)")
+    p.add_argument("--depth-noise", default="realsense", choices=["realsense", "none"],
+                   help="with --depth: the structured-light sensor model (default) or the clean rendered depth")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=render_sequence)
 
@@ -82,8 +86,14 @@ def render_sequence(args) -> int:
 
     paths = args.mesh or [str(p) for p in sorted(BUNDLED.glob("*.obj"))]
     check_output_dir(args.root, inputs=paths + [args.occluder], what="sequence folder")
-    refuse_inputs_at_outputs(paths + [args.occluder],
-                             sequence_outputs(args.root, unique_names(paths), variants, args.frames),
+    depth = getattr(args, "depth", False)
+    if depth:
+        from ..bench.rgbd import rgbd_outputs
+
+        outputs = rgbd_outputs(args.root, len(paths), variants, args.frames)
+    else:
+        outputs = sequence_outputs(args.root, unique_names(paths), variants, args.frames)
+    refuse_inputs_at_outputs(paths + [args.occluder], outputs,
                              f"copy it outside {args.root} and pass the copy, or choose another sequence folder")
     unit = args.unit if args.mesh else "m"
     bodies = {}
@@ -97,6 +107,8 @@ def render_sequence(args) -> int:
                         photo_background=not args.procedural_background, noise_sigma=args.noise_sigma,
                         blur_sigma=args.blur_sigma, noise_order=args.noise_order)
     t0 = time.perf_counter()
+    if depth:
+        return _render_rgbd(args, bodies, occluder, spec, t0)
     root = write_sequence(args.root, bodies, occluder, spec, progress=not args.quiet, workers=args.workers,
                           scheduler=args.scheduler)
     from ..bench.dataset import read_poses
@@ -106,6 +118,24 @@ def render_sequence(args) -> int:
           f"{time.perf_counter() - t0:.0f} s; motion per frame {st['translation_mm']['mean']:.1f} mm / "
           f"{st['rotation_deg']['mean']:.1f} deg, depth {st['depth_m'][0]:.2f}-{st['depth_m'][1]:.2f} m, "
           f"border crossing {100 * st['border_fraction']:.1f} % of frames")
+    return 0
+
+
+def _render_rgbd(args, bodies, occluder, spec, t0) -> int:
+    """render-sequence --depth: the BOP layout with depth (rbot.bench.rgbd)."""
+    from ..bench.bop import BopDataset
+    from ..bench.rgbd import SPLIT, scene_id, write_rgbd_sequence
+    from ..bench.sequence import motion_statistics
+
+    root = write_rgbd_sequence(args.root, bodies, occluder, spec, depth_noise=args.depth_noise,
+                               progress=not args.quiet, workers=args.workers, scheduler=args.scheduler)
+    ds = BopDataset(root)
+    first = f"{SPLIT}/{scene_id(1, spec.variants[0]):06d}"
+    st = motion_statistics(ds.poses_of("obj_000001", first), max(b.diameter for b in bodies.values()))
+    print(f"{root}: {len(bodies)} objects x {len(spec.variants)} variants x {args.frames} frames, RGB-D in the BOP "
+          f"layout (scenes {SPLIT}/NNNNNN, rbot_scenes.json; depth noise {args.depth_noise}) in "
+          f"{time.perf_counter() - t0:.0f} s; motion per frame {st['translation_mm']['mean']:.1f} mm / "
+          f"{st['rotation_deg']['mean']:.1f} deg, depth {st['depth_m'][0]:.2f}-{st['depth_m'][1]:.2f} m")
     return 0
 
 

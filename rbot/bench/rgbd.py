@@ -1,0 +1,165 @@
+"""RGB-D sequences in the BOP layout: the RBOT-style sequences of rbot.bench.sequence with a depth image
+per frame (the renderer's z-buffer over the background picture's plane, through the sensor model of
+rbot.bench.depth_sensor), written as BOP scenes:
+
+    <root>/models/obj_NNNNNN.ply, models_info.json    object k of `bodies` (in order) is obj_id k + 1
+    <root>/test/<scene>/rgb/NNNNNN.png                the colour frame, as the RBOT layout's
+    <root>/test/<scene>/depth/NNNNNN.png              uint16, depth_scale 0.1 (0.1 mm units, up to 6.5 m)
+    <root>/test/<scene>/scene_camera.json, scene_gt.json
+    <root>/rbot_scenes.json                           scene -> object name, obj_id, variant; the sensor model
+
+One scene per object and variant: scene id = 10 x obj_id + the variant's number (a_regular 1,
+b_dynamiclight 2, c_noisy 3, d_occlusion 4): obj 1 is in scenes 000011-000014, obj 2 in 000021-000024.
+The occluder (d_occlusion) is in the colour and the depth but not in scene_gt.json: nobody models it.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import VARIANTS
+from .sequence import (
+    MovingBackground,
+    SequenceSpec,
+    _dynamic_light_params,
+    frame_images,
+    occluder_trajectory,
+    random_trajectory,
+)
+
+SPLIT = "test"
+
+
+def scene_id(obj_id: int, variant: str) -> int:
+    """The BOP scene of object obj_id (1, 2, ...) in a variant: 10 x obj_id + 1..4."""
+    return 10 * int(obj_id) + VARIANTS.index(variant) + 1
+
+
+def rgbd_outputs(root, n_objects: int, variants, n_frames: int):
+    """The files write_rgbd_sequence writes under `root` (of the frames, those already there)."""
+    root = Path(root)
+    yield root / "rbot_scenes.json"
+    yield root / "models" / "models_info.json"
+    for oid in range(1, n_objects + 1):
+        yield root / "models" / f"obj_{oid:06d}.ply"
+        for v in variants:
+            folder = root / SPLIT / f"{scene_id(oid, v):06d}"
+            yield from (folder / "scene_camera.json", folder / "scene_gt.json")
+            for i in range(n_frames):
+                yield from (folder / "rgb" / f"{i:06d}.png", folder / "depth" / f"{i:06d}.png")
+
+
+def write_rgbd_sequence(root, bodies: dict, occluder, spec: SequenceSpec | None = None,
+                        depth_noise: str = "realsense", progress: bool = True, workers: int = 1,
+                        scheduler: str | None = None) -> Path:
+    """Render `bodies` ({name: Body}) with depth and write the BOP layout under `root` (module doc).
+
+    The trajectories, colour frames and variants are those write_sequence renders for the same spec;
+    the depth noise of frame i of a scene comes from the seed (spec.seed, scene id, i), so a run is
+    reproducible and the same with workers. depth_noise "none" writes the clean depth."""
+    from ..io import atomic_write_text
+    from .bop import write_models
+    from .depth_sensor import NOISE_MODELS, REALSENSE
+    from .parallel import check_execution, run_tasks
+
+    check_execution(workers, scheduler)
+    spec = SequenceSpec() if spec is None else spec
+    if depth_noise not in NOISE_MODELS:
+        from ..errors import InputError
+
+        raise InputError(f"depth noise must be one of {NOISE_MODELS}, got {depth_noise!r}")
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    cam = spec.intrinsics
+    n_total = (spec.n_frames - 1) * spec.frame_step + 1
+    max_d = max(b.diameter for b in bodies.values())
+    full = random_trajectory(n_total, seed=spec.seed, diameter=max_d, intrinsics=cam)
+    traj, occ = full[:: spec.frame_step], occluder_trajectory(full, seed=spec.seed + 1)[:: spec.frame_step]
+    ids = {name: k + 1 for k, name in enumerate(bodies)}
+    write_models(root, {ids[n]: b.mesh for n, b in bodies.items()})
+    scenes = {f"{SPLIT}/{scene_id(ids[n], v):06d}": {"object": n, "obj_id": ids[n], "variant": v}
+              for n in bodies for v in spec.variants}
+    model = {k: (list(v) if isinstance(v, tuple) else v) for k, v in REALSENSE.__dict__.items()}
+    atomic_write_text(root / "rbot_scenes.json", json.dumps(
+        {"seed": spec.seed, "depth_noise": depth_noise, "sensor_model": model if depth_noise != "none" else None,
+         "scenes": scenes}, indent=2))
+    tasks = [_RgbdRender(str(root.resolve()), ids[n], b, occluder, spec, traj, occ, depth_noise)
+             for n, b in bodies.items()]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(bodies) * len(traj), desc="render RGB-D", unit="frame")
+    if workers == 1 and scheduler is None:
+        for t in tasks:
+            render_rgbd_body(t, None if bar is None else (lambda: bar.update(1)))
+    else:
+        run_tasks(tasks, workers, scheduler, on_done=None if bar is None else (lambda i, r: bar.update(len(traj))),
+                  fn=render_rgbd_body)
+    if bar is not None:
+        bar.close()
+    return root
+
+
+@dataclass
+class _RgbdRender:
+    """The frames of one object in every variant (a task of write_rgbd_sequence)."""
+
+    root: str
+    obj_id: int
+    body: object
+    occluder: object
+    spec: SequenceSpec
+    traj: np.ndarray
+    occ: np.ndarray
+    depth_noise: str
+
+
+def measured_depth(rendered: np.ndarray, background: np.ndarray, intrinsics, seed, noise: str) -> np.ndarray:
+    """(H, W) float32 metres (NaN = no return): the rendered depth (0 where empty) over the background
+    plane's, through the sensor model (rbot.bench.depth_sensor) with the Generator of `seed`."""
+    from .depth_sensor import simulate_depth
+
+    scene = np.where(rendered > 0, rendered, background)
+    return simulate_depth(scene, intrinsics, np.random.default_rng(seed), noise=noise)
+
+
+def render_rgbd_body(task: _RgbdRender, on_frame=None) -> int:
+    """Render and write every frame of one object in every variant (one BOP scene each); returns
+    the number of frames written. Every frame is rendered (no resume); frames beyond the count go."""
+    from .bop import DEPTH_SCALE, write_depth, write_scene_info
+    from .dataset import write_frame
+    from .render import Renderer
+
+    spec, traj, occ, root, cam = task.spec, task.traj, task.occ, Path(task.root), task.spec.intrinsics
+    light = _dynamic_light_params(len(traj), spec.seed)
+    folders = {v: root / SPLIT / f"{scene_id(task.obj_id, v):06d}" for v in spec.variants}
+    for folder in folders.values():
+        for sub in ("rgb", "depth"):
+            (folder / sub).mkdir(parents=True, exist_ok=True)
+            for f in (folder / sub).glob("*.png"):  # frames of an earlier, longer rendering
+                if f.stem.isascii() and f.stem.isdigit() and int(f.stem) >= len(traj):
+                    f.unlink()
+        write_scene_info(folder, cam, traj, task.obj_id, depth_scale=DEPTH_SCALE)
+    bg = MovingBackground(cam, len(traj), seed=spec.seed, photo=spec.photo_background)
+    r1 = Renderer(cam, [task.body])
+    r2 = Renderer(cam, [task.body, task.occluder]) if "d_occlusion" in spec.variants else None
+    try:
+        for i in range(len(traj)):
+            images, depths = frame_images(spec, i, bg.frame(i), r1, r2, traj[i], occ[i], light)
+            plane = bg.depth(i)
+            for v, folder in folders.items():
+                write_frame(folder / "rgb" / f"{i:06d}.png", images[v])
+                z = measured_depth(depths[v], plane, cam, [spec.seed, 314, scene_id(task.obj_id, v), i],
+                                   task.depth_noise)
+                write_depth(folder / "depth" / f"{i:06d}.png", z, DEPTH_SCALE)
+            if on_frame is not None:
+                on_frame()
+    finally:
+        r1.close()
+        if r2 is not None:
+            r2.close()
+    return len(traj)
