@@ -26,6 +26,14 @@ def add_parser(sub):
                    help="one body: another system's output as JSON lines {\"frame\": i, \"T_camera_body\": 4x4} or "
                         "{\"frame\": i, \"box\": [x, y, w, h]}, with an optional \"available_at\": j >= i (the frame "
                         "at which it arrives; default i); poses are late corrections, boxes restart the body")
+    p.add_argument("--depth", metavar="DIR|FILE", help="depth frame k for frame k (a folder in natural order, or a "
+                   "file: one frame): 16-bit PNG/TIFF (--depth-scale), float32 TIFF/.npy in metres; 0/NaN: none")
+    p.add_argument("--depth-scale", type=float, metavar="METRES_PER_UNIT", help="metres per unit of 16-bit depth "
+                   "(default 0.001: 1 mm as RealSense writes; TUM RGB-D 0.0002; BOP depth_scale / 1000)")
+    p.add_argument("--depth-camera", metavar="CAMERA_FILE", help="for depth not registered to the colour image: "
+                   "the depth camera's own camera file (with --T-color-depth)")
+    p.add_argument("--T-color-depth", metavar="POSE_FILE", help="with --depth-camera: the 4x4 transform of depth-"
+                   "camera points into the colour camera (JSON or 12/16 numbers; metres or --pose-unit)")
     p.add_argument("--pose-unit", default="m", help="unit of translations in text pose files")
     p.add_argument("--out", default="rbot_track_out", help="output folder (poses.jsonl)")
     p.add_argument("--overlay", default=None, help="write an overlay video (e.g. out.mp4)")
@@ -118,9 +126,9 @@ def _unique_keys(pairs) -> dict:
     return out
 
 
-def _apply_detection(tracker, frame, det, i, results, restart):
+def _apply_detection(tracker, frame, det, i, results, restart, depth=None):
     """A pose: a late correction of its frame; a box of this frame: a restart in it. restart: the
-    stream frame that is the tracker's frame 0. Returns (results, restart)."""
+    stream frame that is the tracker's frame 0; depth: this frame's or None. Returns (results, restart)."""
     import sys
 
     from ..errors import InputError
@@ -136,7 +144,7 @@ def _apply_detection(tracker, frame, det, i, results, restart):
             print(f"rbot track: frame {i}: correction for frame {k} applied against a confident track "
                   f"({100 * c.disagreement_m:.1f} cm / {c.disagreement_deg:.1f} deg off it; re-tracked from it, "
                   f"the current frame bears it out)", file=sys.stderr)
-        return [tracker.refine(frame, c.T_camera_body)], restart
+        return [tracker.refine(frame, c.T_camera_body, **_depth_kw(tracker.refine, depth))], restart
     if k != i:
         print(f"rbot track: frame {i}: a box for frame {k} arrived late; boxes restart only the frame they are for",
               file=sys.stderr)
@@ -152,8 +160,8 @@ def _apply_detection(tracker, frame, det, i, results, restart):
     if not r.found:
         print(f"rbot track: frame {i}: no body found in the box {value}; tracking continues", file=sys.stderr)
         return results, restart
-    tracker.reset(frame, r.T_camera_body)
-    return [tracker.refine(frame, r.T_camera_body)], i
+    tracker.reset(frame, r.T_camera_body, **_depth_kw(tracker.reset, depth))
+    return [tracker.refine(frame, r.T_camera_body, **_depth_kw(tracker.refine, depth))], i
 
 
 def _parse_box(text):
@@ -187,11 +195,64 @@ def _initialize(tracker, frame, box, distance):
     return r.T_camera_body
 
 
+def _check_depth_options(args) -> None:
+    """The depth options among themselves, before any file is opened."""
+    import math
+
+    from ..errors import InputError
+
+    if args.depth is None:
+        for opt, val in (("--depth-scale", args.depth_scale), ("--depth-camera", args.depth_camera),
+                         ("--T-color-depth", args.T_color_depth)):
+            if val is not None:
+                raise InputError(f"{opt} goes with --depth DIR|FILE (the depth frames)")
+        return
+    if args.camera_index is not None:
+        raise InputError("--depth reads depth files paired with a video or an image folder, not a --camera-index")
+    if args.depth_scale is not None and not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
+        raise InputError(f"--depth-scale is metres per unit of the 16-bit depth images (> 0, e.g. 0.001 for "
+                         f"millimetres), got {args.depth_scale}")
+    if (args.depth_camera is None) != (args.T_color_depth is None):
+        raise InputError("give --depth-camera CAMERA_FILE and --T-color-depth POSE_FILE together (a depth camera "
+                         "with its own intrinsics and pose), or neither (depth registered to the colour image)")
+
+
+def _depth_frames(args, cam, n_frames: int, exact: bool):
+    """None without --depth; else rbot.depth_image.DepthFrames of --depth (registered from --depth-camera
+    when given), the count against the n_frames to track (exact: an image folder's; a video
+    container's may be off by a few frames) and the first depth frame checked before any work."""
+    from ..depth_image import DepthFrames, DepthSource, read_transform_file
+    from ..errors import InputError
+    from ..io import read_camera_file
+
+    if args.depth is None:
+        return None
+    source = DepthSource(args.depth, args.depth_scale)
+    if n_frames and len(source) < (n_frames if exact or n_frames == 1 else 0.9 * n_frames - 1):
+        raise InputError(f"--depth {args.depth} has {len(source)} depth frames for the {n_frames} frames to track: "
+                         "give one depth frame per frame (or --max-frames)")
+    depths = DepthFrames(source, cam, read_camera_file(args.depth_camera) if args.depth_camera else None,
+                         read_transform_file(args.T_color_depth, args.pose_unit) if args.T_color_depth else None,
+                         units_fix="give --depth-scale METRES_PER_UNIT for 16-bit images (0.001 for millimetres); "
+                                   "float files hold metres")
+    depths[0]  # read and checked now
+    return depths
+
+
+def _depth_kw(method, depth) -> dict:
+    """{"depth": depth} when there is depth and the tracker's method takes it, else {}."""
+    import inspect
+
+    return {"depth": depth} if depth is not None and "depth" in inspect.signature(method).parameters else {}
+
+
 def run(args) -> int:
     import json
+    import sys
 
     from ..body import Body
     from ..config import PRESETS, TRACK_DEFAULTS
+    from ..depth_image import LOW_COVERAGE, depth_coverage
     from ..errors import InputError
     from ..frames import FrameSource
     from ..io import read_camera_file, read_pose_file
@@ -228,9 +289,11 @@ def run(args) -> int:
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError(f"--max-frames must be >= 1, got {args.max_frames}")
     settings = parse_settings(args.set)
+    _check_depth_options(args)
     if args.source is not None and not Path(args.source).exists():
         raise InputError(f"no such video file or image folder: {args.source}")
-    inputs = [args.source, args.camera, *args.mesh, *(args.init_pose or []), args.detections]
+    inputs = [args.source, args.camera, *args.mesh, *(args.init_pose or []), args.detections,
+              args.depth, args.depth_camera, args.T_color_depth]
     out = check_output_dir(args.out, inputs=inputs, what="--out folder")  # refuses the input image folder too
     log_path = check_output_file(out / "poses.jsonl", inputs=inputs, what="pose log")
     if args.overlay:
@@ -256,6 +319,8 @@ def run(args) -> int:
     cfg = PRESETS[args.preset]({**overrides, **settings})
     tcfg = TemplateConfig(n_divides=args.n_divides)
     source = FrameSource(args.source, args.camera_index)
+    n_to_track = min(len(source), args.max_frames or len(source))  # 0: a video that does not say
+    depths = _depth_frames(args, cam, n_to_track, exact=args.source is not None and Path(args.source).is_dir())
 
     # 2. the work: outputs go to temporary files, renamed into place only when the run is complete
     templates = [cached_templates(b, tcfg, progress=not args.quiet) for b in bodies]
@@ -270,7 +335,7 @@ def run(args) -> int:
         from tqdm import tqdm
 
         bar = tqdm(total=len(source) or None, desc="track", unit="frame")
-    n = 0
+    n, warned = 0, False
     restart = 0  # the stream frame of the tracker's frame 0 (moved by a restart from a detection box)
     t_track = 0.0
     try:
@@ -281,24 +346,30 @@ def run(args) -> int:
                 if frame.shape[:2] != cam.shape:
                     raise InputError(f"frame {i} of {source.name} is {frame.shape[1]}x{frame.shape[0]} but the "
                                      f"camera file says {cam.width}x{cam.height}")
+                depth = depths[i] if depths is not None else None
+                if depth is not None and not warned and depth_coverage(depth) < LOW_COVERAGE:
+                    warned = True
+                    print(f"rbot track: warning: depth frame {i} ({depths.source.files[i]}) has "
+                          f"{100 * depth_coverage(depth):.1f} % valid pixels; tracked by colour where depth "
+                          "is missing (warned once)", file=sys.stderr)
                 t0 = time.perf_counter()
                 if len(bodies) == 1:
                     if i == 0 and box is not None:  # find the pose in the box, then refine it like a given one
                         poses = [_initialize(tracker, frame, box, args.init_distance)]
-                        results = [tracker.refine(frame, poses[0])]
+                        results = [tracker.refine(frame, poses[0], **_depth_kw(tracker.refine, depth))]
                     elif i == 0:  # learn the colour model at the given pose, then refine it on the same frame
-                        tracker.reset(frame, poses[0])
-                        results = [tracker.refine(frame, poses[0])]
+                        tracker.reset(frame, poses[0], **_depth_kw(tracker.reset, depth))
+                        results = [tracker.refine(frame, poses[0], **_depth_kw(tracker.refine, depth))]
                     else:
-                        results = [tracker.track(frame, poses[0])]
+                        results = [tracker.track(frame, poses[0], **_depth_kw(tracker.track, depth))]
                     for det in detections.get(i, []):  # what another system delivers at this frame
-                        results, restart = _apply_detection(tracker, frame, det, i, results, restart)
+                        results, restart = _apply_detection(tracker, frame, det, i, results, restart, depth)
                 else:
                     if i == 0:
-                        tracker.reset(frame, poses)
-                        results = tracker.refine(frame, poses)
+                        tracker.reset(frame, poses, **_depth_kw(tracker.reset, depth))
+                        results = tracker.refine(frame, poses, **_depth_kw(tracker.refine, depth))
                     else:
-                        results = tracker.track(frame, poses)
+                        results = tracker.track(frame, poses, **_depth_kw(tracker.track, depth))
                 t_track += time.perf_counter() - t0
                 poses = [r.T_camera_body for r in results]
                 for b, r in zip(bodies, results):
