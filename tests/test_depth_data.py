@@ -257,3 +257,23 @@ def test_render_sequence_depth_command(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["render-sequence", str(tmp_path / "x"), "--depth", "--depth-noise", "perfect"])
     assert not Path(tmp_path / "x").exists()
+
+
+@requires_render
+def test_an_interrupted_rgbd_rendering_resumes_and_another_one_starts_again(tmp_path):
+    from rbot.bench.rgbd import write_rgbd_sequence
+    from rbot.bench.sequence import SequenceSpec
+
+    body, occ = _bodies()
+    spec = SequenceSpec(n_frames=2, seed=1, variants=("a_regular",), intrinsics=SMALL, photo_background=False)
+    root = write_rgbd_sequence(tmp_path / "r", {"house": body}, occ, spec, progress=False)
+    d0, d1 = root / "test" / "000011" / "depth" / "000000.png", root / "test" / "000011" / "depth" / "000001.png"
+    first, stamp = d1.read_bytes(), d0.stat().st_mtime_ns
+    d1.unlink()  # interrupted before frame 1's depth
+    write_rgbd_sequence(root, {"house": body}, occ, spec, progress=False)
+    assert d1.read_bytes() == first and d0.stat().st_mtime_ns == stamp  # frame 1 again, the same; frame 0 kept
+    write_rgbd_sequence(root, {"house": body}, occ, spec, depth_noise="none", progress=False)
+    assert d1.read_bytes() != first  # another sensor model: every frame again
+    spec3 = SequenceSpec(n_frames=3, seed=1, variants=("a_regular",), intrinsics=SMALL, photo_background=False)
+    write_rgbd_sequence(root, {"house": body}, occ, spec3, depth_noise="none", progress=False)
+    assert BopDataset(root).n_frames_of("obj_000001", "test/000011") == 3

@@ -6,11 +6,13 @@ rbot.bench.depth_sensor), written as BOP scenes:
     <root>/test/<scene>/rgb/NNNNNN.png                the colour frame, as the RBOT layout's
     <root>/test/<scene>/depth/NNNNNN.png              uint16, depth_scale 0.1 (0.1 mm units, up to 6.5 m)
     <root>/test/<scene>/scene_camera.json, scene_gt.json
-    <root>/rbot_scenes.json                           scene -> object name, obj_id, variant; the sensor model
+    <root>/rbot_scenes.json                           scene -> object name, obj_id, variant; what was rendered
 
 One scene per object and variant: scene id = 10 x obj_id + the variant's number (a_regular 1,
 b_dynamiclight 2, c_noisy 3, d_occlusion 4): obj 1 is in scenes 000011-000014, obj 2 in 000021-000024.
 The occluder (d_occlusion) is in the colour and the depth but not in scene_gt.json: nobody models it.
+An interrupted run resumes: frames on disk are kept when rbot_scenes.json records the same rendering
+(seed, frames, camera, noise, sensor model, mesh geometry) and scene_gt.json the same poses.
 """
 from __future__ import annotations
 
@@ -61,7 +63,7 @@ def write_rgbd_sequence(root, bodies: dict, occluder, spec: SequenceSpec | None 
     the depth noise of frame i of a scene comes from the seed (spec.seed, scene id, i), so a run is
     reproducible and the same with workers. depth_noise "none" writes the clean depth."""
     from ..io import atomic_write_text
-    from .bop import write_models
+    from .bop import DEPTH_SCALE, write_models, write_scene_info
     from .depth_sensor import NOISE_MODELS, REALSENSE
     from .parallel import check_execution, run_tasks
 
@@ -83,9 +85,20 @@ def write_rgbd_sequence(root, bodies: dict, occluder, spec: SequenceSpec | None 
     scenes = {f"{SPLIT}/{scene_id(ids[n], v):06d}": {"object": n, "obj_id": ids[n], "variant": v}
               for n in bodies for v in spec.variants}
     model = {k: (list(v) if isinstance(v, tuple) else v) for k, v in REALSENSE.__dict__.items()}
-    atomic_write_text(root / "rbot_scenes.json", json.dumps(
-        {"seed": spec.seed, "depth_noise": depth_noise, "sensor_model": model if depth_noise != "none" else None,
-         "scenes": scenes}, indent=2))
+    record = {"seed": spec.seed, "n_frames": spec.n_frames, "frame_step": spec.frame_step,
+              "camera": [cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height, list(cam.distortion)],
+              "noise_sigma": spec.noise_sigma, "blur_sigma": spec.blur_sigma, "noise_order": spec.noise_order,
+              "photo_background": spec.photo_background, "depth_noise": depth_noise,
+              "sensor_model": model if depth_noise != "none" else None,
+              "meshes": {str(ids[n]): b.mesh_hash for n, b in bodies.items()}, "occluder": occluder.mesh_hash}
+    old = _json_or_none(root / "rbot_scenes.json")
+    same = isinstance(old, dict) and json.loads(json.dumps(record)) == old.get("rendering")
+    for name in scenes:  # frames of other poses, parameters or meshes go before the new record is written
+        folder, oid = root / name, scenes[name]["obj_id"]
+        before = _text_or_none(folder / "scene_gt.json")
+        write_scene_info(folder, cam, traj, oid, depth_scale=DEPTH_SCALE)
+        _remove_frames(folder, len(traj) if same and before == _text_or_none(folder / "scene_gt.json") else 0)
+    atomic_write_text(root / "rbot_scenes.json", json.dumps({"rendering": record, "scenes": scenes}, indent=2))
     tasks = [_RgbdRender(str(root.resolve()), ids[n], b, occluder, spec, traj, occ, depth_noise)
              for n, b in bodies.items()]
     bar = None
@@ -102,6 +115,29 @@ def write_rgbd_sequence(root, bodies: dict, occluder, spec: SequenceSpec | None 
     if bar is not None:
         bar.close()
     return root
+
+
+def _text_or_none(path: Path):
+    try:
+        return path.read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def _json_or_none(path: Path):
+    try:
+        return json.loads(_text_or_none(path) or "null")
+    except (ValueError, RecursionError):
+        return None
+
+
+def _remove_frames(folder: Path, keep: int) -> None:
+    """Remove rgb/ and depth/ images NNNNNN.png numbered `keep` and above."""
+    for sub in ("rgb", "depth"):
+        (folder / sub).mkdir(parents=True, exist_ok=True)
+        for f in (folder / sub).glob("*.png"):
+            if f.stem.isascii() and f.stem.isdigit() and int(f.stem) >= keep:
+                f.unlink()
 
 
 @dataclass
@@ -128,38 +164,39 @@ def measured_depth(rendered: np.ndarray, background: np.ndarray, intrinsics, see
 
 
 def render_rgbd_body(task: _RgbdRender, on_frame=None) -> int:
-    """Render and write every frame of one object in every variant (one BOP scene each); returns
-    the number of frames written. Every frame is rendered (no resume); frames beyond the count go."""
-    from .bop import DEPTH_SCALE, write_depth, write_scene_info
+    """Render and write every frame of one object in every variant (one BOP scene each) whose colour
+    or depth image is not on disk (write_rgbd_sequence removed those of another rendering); returns
+    the number of frames rendered."""
+    from .bop import DEPTH_SCALE, write_depth
     from .dataset import write_frame
     from .render import Renderer
 
     spec, traj, occ, root, cam = task.spec, task.traj, task.occ, Path(task.root), task.spec.intrinsics
     light = _dynamic_light_params(len(traj), spec.seed)
     folders = {v: root / SPLIT / f"{scene_id(task.obj_id, v):06d}" for v in spec.variants}
-    for folder in folders.values():
-        for sub in ("rgb", "depth"):
-            (folder / sub).mkdir(parents=True, exist_ok=True)
-            for f in (folder / sub).glob("*.png"):  # frames of an earlier, longer rendering
-                if f.stem.isascii() and f.stem.isdigit() and int(f.stem) >= len(traj):
-                    f.unlink()
-        write_scene_info(folder, cam, traj, task.obj_id, depth_scale=DEPTH_SCALE)
     bg = MovingBackground(cam, len(traj), seed=spec.seed, photo=spec.photo_background)
     r1 = Renderer(cam, [task.body])
     r2 = Renderer(cam, [task.body, task.occluder]) if "d_occlusion" in spec.variants else None
+    n_done = 0
     try:
         for i in range(len(traj)):
+            files = {v: (f / "rgb" / f"{i:06d}.png", f / "depth" / f"{i:06d}.png") for v, f in folders.items()}
+            if all(p.exists() for pair in files.values() for p in pair):
+                if on_frame is not None:
+                    on_frame()
+                continue
             images, depths = frame_images(spec, i, bg.frame(i), r1, r2, traj[i], occ[i], light)
             plane = bg.depth(i)
-            for v, folder in folders.items():
-                write_frame(folder / "rgb" / f"{i:06d}.png", images[v])
+            for v, (rgb_path, depth_path) in files.items():
+                write_frame(rgb_path, images[v])
                 z = measured_depth(depths[v], plane, cam, [spec.seed, 314, scene_id(task.obj_id, v), i],
                                    task.depth_noise)
-                write_depth(folder / "depth" / f"{i:06d}.png", z, DEPTH_SCALE)
+                write_depth(depth_path, z, DEPTH_SCALE)
+            n_done += 1
             if on_frame is not None:
                 on_frame()
     finally:
         r1.close()
         if r2 is not None:
             r2.close()
-    return len(traj)
+    return n_done
