@@ -214,77 +214,96 @@ def _apply_update(T, theta):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def region_system(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, fx, fy, cx, cy, use_global,
+                  learning_rate):
+    """The region modality's linear system at pose T: (A (6, 6) the negative Hessian, g (6,) the
+    gradient of the log-likelihood, the number of lines that took part); use_global: the
+    Gaussian (global) derivative, else the local finite difference of the log distribution."""
+    D = prob.shape[1]
+    J = np.empty(6)
+    A = np.zeros((6, 6))
+    g = np.zeros(6)
+    kept = 0
+    R = T[:3, :3]
+    for q in range(count):
+        m = idx[q]
+        X0, X1, X2 = points[m, 0], points[m, 1], points[m, 2]
+        x = R[0, 0] * X0 + R[0, 1] * X1 + R[0, 2] * X2 + T[0, 3]
+        y = R[1, 0] * X0 + R[1, 1] * X1 + R[1, 2] * X2 + T[1, 3]
+        z = R[2, 0] * X0 + R[2, 1] * X1 + R[2, 2] * X2 + T[2, 3]
+        iz = 1.0 / z
+        u = fx * x * iz + cx
+        v = fy * y * iz + cy
+        nu, nv, kk = n[q, 0], n[q, 1], k[q]
+        delta = kk * (nu * (u - c[q, 0]) + nv * (v - c[q, 1]) - dr[q])
+        if use_global:
+            dl = (mean[q] - delta) / var[q]
+        else:
+            cc = delta + (D - 1) / 2.0
+            hi = np.int64(np.floor(cc)) + 1
+            lo = hi - 1
+            if lo < 0 or hi >= D:
+                continue
+            dl = learning_rate * np.log(prob[q, hi] / prob[q, lo]) / var[q]
+        kept += 1
+        a0 = kk * nu * fx * iz
+        a1 = kk * nv * fy * iz
+        a2 = -kk * (nu * fx * x + nv * fy * y) * iz * iz
+        b0 = a0 * R[0, 0] + a1 * R[1, 0] + a2 * R[2, 0]
+        b1 = a0 * R[0, 1] + a1 * R[1, 1] + a2 * R[2, 1]
+        b2 = a0 * R[0, 2] + a1 * R[1, 2] + a2 * R[2, 2]
+        J[0] = X1 * b2 - X2 * b1
+        J[1] = X2 * b0 - X0 * b2
+        J[2] = X0 * b1 - X1 * b0
+        J[3] = b0
+        J[4] = b1
+        J[5] = b2
+        w = weight[q]
+        wh = w / var[q]
+        for r in range(6):
+            g[r] += w * dl * J[r]
+            for s in range(r, 6):
+                A[r, s] += wh * J[r] * J[s]
+    for r in range(1, 6):
+        for s in range(r):
+            A[r, s] = A[s, r]
+    return A, g, kept
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def damped_step(T, A, g, lam_r, lam_t):
+    """The Tikhonov-damped Newton step of the summed system (A + diag(lam_r I3, lam_t I3)) theta = g
+    applied to T: (new T, True), or (T, False) when it cannot be solved or leaves the pose invalid."""
+    for r in range(3):
+        A[r, r] += lam_r
+        A[r + 3, r + 3] += lam_t
+    theta, ok = _solve6(A, g)
+    if not ok:
+        return T, False
+    Tn = _apply_update(T, theta)
+    good = Tn[2, 3] > 0
+    for r in range(4):
+        for s in range(4):
+            if not np.isfinite(Tn[r, s]):
+                good = False
+    if not good:
+        return T, False
+    return Tn, True
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def newton_updates(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, fx, fy, cx, cy,
                    n_update, n_global, learning_rate, lam_r, lam_t, min_valid):
-    """The Newton steps of one correspondence iteration; returns (T, steps taken)."""
-    D = prob.shape[1]
+    """The Newton steps of one correspondence iteration (region modality alone); returns (T, steps taken)."""
     steps = 0
-    J = np.empty(6)
     for j in range(n_update):
-        A = np.zeros((6, 6))
-        g = np.zeros(6)
-        kept = 0
-        R = T[:3, :3]
-        for q in range(count):
-            m = idx[q]
-            X0, X1, X2 = points[m, 0], points[m, 1], points[m, 2]
-            x = R[0, 0] * X0 + R[0, 1] * X1 + R[0, 2] * X2 + T[0, 3]
-            y = R[1, 0] * X0 + R[1, 1] * X1 + R[1, 2] * X2 + T[1, 3]
-            z = R[2, 0] * X0 + R[2, 1] * X1 + R[2, 2] * X2 + T[2, 3]
-            iz = 1.0 / z
-            u = fx * x * iz + cx
-            v = fy * y * iz + cy
-            nu, nv, kk = n[q, 0], n[q, 1], k[q]
-            delta = kk * (nu * (u - c[q, 0]) + nv * (v - c[q, 1]) - dr[q])
-            if j < n_global:
-                dl = (mean[q] - delta) / var[q]
-            else:
-                cc = delta + (D - 1) / 2.0
-                hi = np.int64(np.floor(cc)) + 1
-                lo = hi - 1
-                if lo < 0 or hi >= D:
-                    continue
-                dl = learning_rate * np.log(prob[q, hi] / prob[q, lo]) / var[q]
-            kept += 1
-            a0 = kk * nu * fx * iz
-            a1 = kk * nv * fy * iz
-            a2 = -kk * (nu * fx * x + nv * fy * y) * iz * iz
-            b0 = a0 * R[0, 0] + a1 * R[1, 0] + a2 * R[2, 0]
-            b1 = a0 * R[0, 1] + a1 * R[1, 1] + a2 * R[2, 1]
-            b2 = a0 * R[0, 2] + a1 * R[1, 2] + a2 * R[2, 2]
-            J[0] = X1 * b2 - X2 * b1
-            J[1] = X2 * b0 - X0 * b2
-            J[2] = X0 * b1 - X1 * b0
-            J[3] = b0
-            J[4] = b1
-            J[5] = b2
-            w = weight[q]
-            wh = w / var[q]
-            for r in range(6):
-                g[r] += w * dl * J[r]
-                for s in range(r, 6):
-                    A[r, s] += wh * J[r] * J[s]
+        A, g, kept = region_system(T, points, idx, c, n, k, dr, mean, var, prob, count, weight, fx, fy, cx, cy,
+                                   j < n_global, learning_rate)
         if kept < min_valid:
             continue
-        for r in range(1, 6):
-            for s in range(r):
-                A[r, s] = A[s, r]
-        for r in range(3):
-            A[r, r] += lam_r
-            A[r + 3, r + 3] += lam_t
-        theta, ok = _solve6(A, g)
-        if not ok:
-            continue
-        Tn = _apply_update(T, theta)
-        good = Tn[2, 3] > 0
-        for r in range(4):
-            for s in range(4):
-                if not np.isfinite(Tn[r, s]):
-                    good = False
-        if not good:
-            continue
-        T = Tn
-        steps += 1
+        T, ok = damped_step(T, A, g, lam_r, lam_t)
+        if ok:
+            steps += 1
     return T, steps
 
 

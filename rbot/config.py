@@ -3,6 +3,7 @@
     lines       the correspondence lines of the region modality (rbot.correspondence, rbot.method)
     histograms  the colour model (rbot.histograms)
     optimizer   the Newton iterations and their Tikhonov damping (rbot.optimizer)
+    depth       the depth modality, on frames given with a depth image (rbot.depth_modality)
     confidence  the score of the final pose and when a frame is lost
     motion      the constant-velocity prediction and the wide basin of fast frames (rbot.motion)
     restart     a doubtful frame tracked once more from the given pose (rbot.recovery.restart)
@@ -185,6 +186,48 @@ class OptimizerConfig:
 
 
 @dataclass(frozen=True)
+class DepthConfig:
+    """The depth modality (ICG's correspondence points), used on frames given with a depth image.
+
+    enabled: fuse the depth terms with the region terms in every Newton step (False: colour only,
+        `--modalities region`).
+    n_points: surface points per view used (<= the templates' n_surface_points).
+    radii: search radius (m) around each projected model point for its measured correspondence, per
+        correspondence iteration (later iterations use the last): coarse to fine.
+    standard_deviations: the residual's standard deviation (m at 1 m; it grows with z^2, the
+        sensor's noise law) per correspondence iteration.
+    occlusion_m: a model point whose measured depth lies this far in front of it is occluded (left
+        out), and so is a region line whose centre is.
+    score_tolerance_m: a visible model point within this of the measured surface counts as
+        explained in the final score (TrackResult.depth_score).
+    """
+
+    enabled: bool = True
+    n_points: int = 200
+    radii: tuple = (0.05, 0.03, 0.02, 0.01)
+    standard_deviations: tuple = (0.05, 0.03, 0.02, 0.01)
+    occlusion_m: float = 0.03
+    score_tolerance_m: float = 0.01
+
+    def __post_init__(self):
+        _check_types(self)
+        _need(1 <= self.n_points <= 10000, f"depth.n_points must be in 1..10000, got {self.n_points}")
+        for name in ("radii", "standard_deviations"):
+            v = tuple(float(x) for x in getattr(self, name))
+            object.__setattr__(self, name, v)
+            _need(len(v) >= 1 and all(1e-4 <= x <= 1.0 for x in v), f"depth.{name} must be lengths in "
+                  f"1e-4..1 m (one per correspondence iteration), got {v!r}")
+        for name in ("occlusion_m", "score_tolerance_m"):
+            _need(1e-4 <= getattr(self, name) <= 1.0, f"depth.{name} must be in 1e-4..1 m, got {getattr(self, name)}")
+
+    def radius(self, i: int) -> float:
+        return self.radii[min(i, len(self.radii) - 1)]
+
+    def standard_deviation(self, i: int) -> float:
+        return self.standard_deviations[min(i, len(self.standard_deviations) - 1)]
+
+
+@dataclass(frozen=True)
 class ConfidenceConfig:
     """The score of the final pose.
 
@@ -285,7 +328,7 @@ class CorrectionConfig:
 
 
 SECTIONS = {"lines": LineConfig, "histograms": HistogramConfig, "optimizer": OptimizerConfig,
-            "confidence": ConfidenceConfig, "motion": MotionConfig, "restart": RestartConfig,
+            "depth": DepthConfig, "confidence": ConfidenceConfig, "motion": MotionConfig, "restart": RestartConfig,
             "search": SearchConfig, "recovery": RecoveryConfig, "corrections": CorrectionConfig}
 
 #: The flat names of rbot 0.1 and their dotted names now.
@@ -369,6 +412,7 @@ class TrackerConfig:
     lines: LineConfig = field(default_factory=LineConfig)
     histograms: HistogramConfig = field(default_factory=HistogramConfig)
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
+    depth: DepthConfig = field(default_factory=DepthConfig)
     confidence: ConfidenceConfig = field(default_factory=ConfidenceConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
     restart: RestartConfig = field(default_factory=RestartConfig)
@@ -469,7 +513,8 @@ PRESETS = {"srt3d": TrackerConfig.srt3d, "icg": TrackerConfig.icg}
 #: (docs/results.md): constant-velocity prediction, recovery of lost frames, the confidence normalised
 #: by the separability the colour model had when it was initialised, 16 histogram bins per channel,
 #: the wide basin for frames whose predicted motion is 30 px or more, the restart of frames below
-#: 0.85 and, every 5th frame below 0.9, the search of other rotations at the tracked position.
-TRACK_DEFAULTS = {"motion.prediction": True, "recovery.enabled": True, "confidence.normalised": True,
-                  "histograms.n_bins": 16, "confidence.reference_separability": True, "motion.fast_px": 30.0,
-                  "restart.threshold": 0.85, "search.every": 5}
+#: 0.85 and, every 5th frame below 0.9, the search of other rotations at the tracked position; the
+#: depth modality on frames that come with depth.
+TRACK_DEFAULTS = {"depth.enabled": True, "motion.prediction": True, "recovery.enabled": True,
+                  "confidence.normalised": True, "histograms.n_bins": 16, "confidence.reference_separability": True,
+                  "motion.fast_px": 30.0, "restart.threshold": 0.85, "search.every": 5}

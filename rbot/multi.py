@@ -18,7 +18,7 @@ from .errors import InputError
 from .geometry import check_entering_pose, check_pose
 from .occlusion import OcclusionMap, front_faces_suffice, grid_shape
 from .recovery import look_again
-from .tracker import Tracker, TrackResult
+from .tracker import Tracker, TrackResult, remember
 
 
 class MultiTracker:
@@ -220,4 +220,4 @@ class MultiTracker:
         finally:
             for tr in self.trackers:
                 tr.occlusion = None
-        return [tr._remember(r, _refine, frame) for tr, r in zip(self.trackers, results)]  # recovery: single-body only
+        return [remember(tr, r, _refine, frame) for tr, r in zip(self.trackers, results)]  # recovery: single-body only

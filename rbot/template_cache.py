@@ -102,5 +102,6 @@ def default_cache_path(body, config: TemplateConfig) -> Path:
         except RuntimeError:  # no HOME and no password entry
             root = Path(tempfile.gettempdir()) / "rbot-cache"
     c = config
-    tag = f"n{c.n_divides}-p{c.n_points}-r{c.sphere_radius:g}-s{c.image_size}-seed{c.seed}-g{GENERATOR_REVISION}"
+    tag = (f"n{c.n_divides}-p{c.n_points}-r{c.sphere_radius:g}-s{c.image_size}-seed{c.seed}-d{c.n_surface_points}"
+           f"-g{GENERATOR_REVISION}")
     return root / f"{body.name}-{body.mesh_hash[:16]}-{tag}.npz"

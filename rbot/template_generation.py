@@ -5,8 +5,10 @@ across which the triangle coverage changes, in a grid, with the coverage at the 
 it: candidates are sampled on silhouette edges, the local contour direction is the chord between
 the contour crossings 3 px to either side, and a point is kept only if the view image is covered
 0.25 px and 0.5 px inside the contour and not as far outside (px of an `image_size`-wide view);
-foreground / background distances are the first change of coverage along the normal. Nothing is
-ray cast, so embree stays an independent check of the result (tests/test_templates.py).
+foreground / background distances are the first change of coverage along the normal. Nothing of
+the contour model is ray cast, so embree stays an independent check of it (tests/test_templates.py).
+The depth modality's surface points are ray cast (embree): a grid of rays from each view camera
+over the body's bounding sphere, the first hits with their outward face normals, a seeded subset.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ _MAX_ROUNDS = 12
 _VIEWS_PER_CHUNK = 128
 _THREADS = 2  # the kernels release the GIL; 2 threads on 2 cores: 4.8 -> ~3 s for the shampoo bottle
 _PARALLEL_MIN = 4096  # queries; smaller batches are not worth a thread hand-off
+_SURFACE_GRID = 32  # rays per side of each view's grid for the surface points (1024 rays a view)
 
 
 class _MeshEdges:
@@ -232,7 +235,52 @@ def generate_templates(body, config: TemplateConfig | None = None, progress: boo
             pool.shutdown()
     if bar is not None:
         bar.close()
+    points, point_normals = surface_points(mesh, dirs, r, D, config.n_surface_points, config.seed)
     return Templates(config=config, mesh_hash=body.mesh_hash, unit_in_metres=body.unit_in_metres,
                      diameter=D, body_name=body.name, orientations=-dirs, centers=centers, normals=normals,
-                     fg_distances=d_fg, bg_distances=d_bg,
+                     fg_distances=d_fg, bg_distances=d_bg, surface_points=points, surface_normals=point_normals,
                      generation_seconds=time.perf_counter() - start_time)
+
+
+def surface_points(mesh, dirs: np.ndarray, radius: float, diameter: float, n: int, seed: int = 0):
+    """((V, n, 3), (V, n, 3)) float32: per view direction p (camera at radius * p looking at the
+    origin), n points on the surface it sees and their outward normals, body frame. A grid of
+    _SURFACE_GRID^2 rays over the body's bounding sphere (radius = diameter / 2: the diameter is
+    the sphere about the origin) is cast with embree; of the first hits, n are drawn without
+    replacement (with replacement when fewer were hit), seeded per view."""
+    nv = len(dirs)
+    out_p = np.zeros((nv, n, 3), np.float32)
+    out_n = np.zeros((nv, n, 3), np.float32)
+    if n == 0:
+        return out_p, out_n
+    G = _SURFACE_GRID
+    half = np.tan(np.arcsin(min(0.5 * diameter / radius, 0.999)))  # the sphere's half-width on the image plane
+    g = np.linspace(-half, half, G)
+    gx, gy = np.meshgrid(g, g)
+    rays_cam = np.column_stack([gx.ravel(), gy.ravel(), np.ones(G * G)])
+    rays_cam /= np.linalg.norm(rays_cam, axis=1, keepdims=True)
+    R_bc = look_at_rotations(dirs)
+    origins = np.repeat(dirs * radius, G * G, axis=0)
+    rays = np.einsum("vij,nj->vni", R_bc, rays_cam).reshape(-1, 3)
+    tri_all = mesh.ray.intersects_first(origins, rays)
+    ray_idx = np.flatnonzero(tri_all >= 0)
+    tri = tri_all[ray_idx]
+    view_of = ray_idx // (G * G)
+    face_n = mesh.face_normals[tri]
+    # the hit: the ray against its triangle's plane (float64; embree's own hit is float32)
+    o, d = origins[ray_idx], rays[ray_idx]
+    s_hit = np.einsum("ij,ij->i", mesh.vertices[mesh.faces[tri, 0]] - o, face_n) / np.einsum("ij,ij->i", d, face_n)
+    loc = o + s_hit[:, None] * d
+    face_n = np.where((np.einsum("ij,ij->i", face_n, rays[ray_idx]) > 0)[:, None], -face_n, face_n)
+    order = np.argsort(view_of, kind="stable")
+    view_of, loc, face_n = view_of[order], loc[order], face_n[order]
+    starts = np.searchsorted(view_of, np.arange(nv + 1))
+    for v in range(nv):
+        a, b = starts[v], starts[v + 1]
+        if b == a:
+            raise InputError(f"template view {v} sees no surface of the body; is the mesh degenerate?")
+        rng = np.random.default_rng([seed, v, 1])
+        pick = a + rng.choice(b - a, n, replace=(b - a) < n)
+        out_p[v] = loc[pick]
+        out_n[v] = face_n[pick]
+    return out_p, out_n

@@ -4,7 +4,9 @@ For every view (camera at `sphere_radius` along a unit direction p, looking at t
 we store `n_points` points on the silhouette contour: the 3-D centre (body frame, m), the contour
 normal (body frame, unit, lies in the view's image plane, points from object to background) and
 the foreground / background distances along that normal (m, measured in the plane of the point;
-background distance is +inf when the line leaves the view image first).
+background distance is +inf when the line leaves the view image first). For the depth modality,
+every view also stores `n_surface_points` points on the surface visible from it, with their
+outward normals (body frame).
 
 This module holds the model and its checked file format; rbot.template_generation computes it by
 ray casting, rbot.template_cache finds or makes the templates of a body (a named file or rbot's cache).
@@ -21,10 +23,10 @@ import numpy as np
 from .errors import InputError, TemplateFileError
 
 FORMAT_NAME = "rbot-templates"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the surface points of the depth modality
 #: Bumped whenever the generation algorithm changes its output for the same config and mesh, so
 #: that caches made by an older rbot are regenerated (load_or_generate) rather than silently reused.
-GENERATOR_REVISION = 3
+GENERATOR_REVISION = 4
 #: Largest integer a TemplateConfig field takes (int64, as the file header and numpy hold it).
 MAX_INT = 2**63 - 1
 
@@ -37,6 +39,7 @@ class TemplateConfig:
     sphere_radius: distance of the view cameras from the body origin (m); must exceed the body radius.
     image_size: width of the virtual square view image (px) that sets the probe resolution.
     seed: seed of the per-view point sampling (deterministic).
+    n_surface_points: points on the surface visible from each view, for the depth modality (0: none).
     """
 
     n_divides: int = 4
@@ -44,6 +47,7 @@ class TemplateConfig:
     sphere_radius: float = 0.8
     image_size: int = 2000
     seed: int = 0
+    n_surface_points: int = 200
 
     def __post_init__(self):
         for f in fields(self):
@@ -65,6 +69,8 @@ class TemplateConfig:
             raise InputError(f"image_size must be an integer in 100..20000 px, got {self.image_size}")
         if int(self.seed) != self.seed or not 0 <= self.seed <= MAX_INT:
             raise InputError(f"seed must be an integer in 0..2**63-1, got {self.seed}")
+        if int(self.n_surface_points) != self.n_surface_points or not 0 <= self.n_surface_points <= 10000:
+            raise InputError(f"n_surface_points must be an integer in 0..10000, got {self.n_surface_points}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -85,6 +91,8 @@ class Templates:
     orientations: (V, 3) unit vectors from each view camera to the body origin, body frame.
     centers, normals: (V, N, 3) float32, body frame (m, unit).
     fg_distances, bg_distances: (V, N) float32, metres (bg may be +inf).
+    surface_points, surface_normals: (V, S, 3) float32, body frame (m, unit, outward): points on
+        the surface seen from each view (S = config.n_surface_points; the depth modality's model).
     """
 
     config: TemplateConfig
@@ -97,10 +105,17 @@ class Templates:
     normals: np.ndarray
     fg_distances: np.ndarray
     bg_distances: np.ndarray
+    surface_points: np.ndarray | None = None
+    surface_normals: np.ndarray | None = None
     generation_seconds: float = 0.0
     generator_revision: int = GENERATOR_REVISION
 
     def __post_init__(self):
+        for name in ("surface_points", "surface_normals"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros((len(self.orientations), 0, 3), np.float32))
+        object.__setattr__(self, "surface_points64", np.ascontiguousarray(self.surface_points, dtype=np.float64))
+        object.__setattr__(self, "surface_normals64", np.ascontiguousarray(self.surface_normals, dtype=np.float64))
         # float64 copies for the tracker's hot path (the file stores float32)
         object.__setattr__(self, "centers64", np.ascontiguousarray(self.centers, dtype=np.float64))
         object.__setattr__(self, "normals64", np.ascontiguousarray(self.normals, dtype=np.float64))
@@ -146,6 +161,8 @@ class Templates:
             "normals": np.ascontiguousarray(self.normals, dtype=np.float32),
             "fg_distances": np.ascontiguousarray(self.fg_distances, dtype=np.float32),
             "bg_distances": np.ascontiguousarray(self.bg_distances, dtype=np.float32),
+            "surface_points": np.ascontiguousarray(self.surface_points, dtype=np.float32),
+            "surface_normals": np.ascontiguousarray(self.surface_normals, dtype=np.float32),
         }
 
     def save(self, path) -> Path:
@@ -196,7 +213,8 @@ class Templates:
         if header.get("version") != FORMAT_VERSION:
             raise TemplateFileError(f"{path} has template format version {header.get('version')}, this rbot "
                                     f"reads version {FORMAT_VERSION}; regenerate it with `rbot precompute`")
-        expected = {"orientations", "centers", "normals", "fg_distances", "bg_distances"}
+        expected = {"orientations", "centers", "normals", "fg_distances", "bg_distances", "surface_points",
+                    "surface_normals"}
         if set(data) != expected:
             raise TemplateFileError(f"{path}: arrays {sorted(data)} do not match the format {sorted(expected)}")
         if _checksum(data) != header.get("arrays_sha256"):
@@ -210,6 +228,7 @@ class Templates:
                 diameter=float(header["diameter"]), body_name=header.get("body_name", ""),
                 orientations=data["orientations"], centers=data["centers"], normals=data["normals"],
                 fg_distances=data["fg_distances"], bg_distances=data["bg_distances"],
+                surface_points=data["surface_points"], surface_normals=data["surface_normals"],
                 generation_seconds=float(header.get("generation_seconds", 0.0)),
                 generator_revision=int(header.get("generator_revision", 1)))
         t._check_shapes(path)
@@ -228,12 +247,14 @@ class Templates:
         nv = 10 * 4**V + 2
         ok = (self.orientations.shape == (nv, 3) and self.centers.shape == (nv, N, 3)
               and self.normals.shape == (nv, N, 3) and self.fg_distances.shape == (nv, N)
-              and self.bg_distances.shape == (nv, N))
+              and self.bg_distances.shape == (nv, N)
+              and self.surface_points.shape == self.surface_normals.shape == (nv, self.config.n_surface_points, 3))
         if not ok:
             raise TemplateFileError(f"{path}: array shapes do not match the header ({nv} views x {N} points)")
         finite = (np.isfinite(self.orientations).all() and np.isfinite(self.centers).all()
                   and np.isfinite(self.normals).all() and np.isfinite(self.fg_distances).all()
-                  and not np.isnan(self.bg_distances).any())
+                  and not np.isnan(self.bg_distances).any() and np.isfinite(self.surface_points).all()
+                  and np.isfinite(self.surface_normals).all())
         if not finite:
             raise TemplateFileError(f"{path}: arrays contain NaN; regenerate the file")
 

@@ -17,6 +17,7 @@ from .backends import make_backend
 from .camera import Intrinsics
 from .config import TrackerConfig
 from .corrections import history_for
+from .depth_modality import DepthModality
 from .errors import InputError
 from .geometry import check_entering_pose, check_pose, polar_step
 from .histograms import ColorHistograms
@@ -32,7 +33,9 @@ class TrackResult:
     n_valid_lines at the final pose; confidence in [0, 1] (mean inside/outside contrast of the
     line segment probabilities at the final pose, see docs); lost = confidence < lost_threshold
     or too few valid lines; n_iterations: Newton steps taken; recovered: the pose comes from the
-    recovery search (TrackerConfig.recovery) after the normal iterations lost the body."""
+    recovery search (TrackerConfig.recovery) after the normal iterations lost the body;
+    depth_score: with a depth image, the share of the visible model points the measured surface
+    explains (rbot.depth_modality; the confidence is the lesser of it and the contour's), else None."""
 
     T_camera_body: np.ndarray
     n_valid_lines: int
@@ -42,6 +45,7 @@ class TrackResult:
     view: int = -1
     timings_ms: dict = field(default_factory=dict, repr=False)
     recovered: bool = False
+    depth_score: float | None = None
 
 
 def check_frame(frame, intrinsics: Intrinsics) -> np.ndarray:
@@ -111,6 +115,27 @@ def _checked_reset(tracker, frame, T_camera_body, prepared: bool):
     return tracker.prepare_frame(frame), check_entering_pose(T_camera_body)
 
 
+def remember(tracker, result: TrackResult, refine: bool = False, frame=None) -> TrackResult:
+    """After a tracker's frame: stage times into the result; the velocity (full from halfway between the lost threshold
+    and 1, none when lost; kept as it was by a refinement of the same frame) and the last good pose."""
+    result.timings_ms = dict(tracker.timers.ms)
+    tracker.history.record(result.T_camera_body, result.confidence, refine, frame, result.recovered)
+    note = getattr(tracker.recovery, "note", None)
+    if note is not None:
+        note(result.lost)
+    if refine:
+        if not result.lost:
+            tracker.motion.replace_last(result.T_camera_body)
+    elif tracker.config.motion.prediction:
+        thr = tracker.config.confidence.lost_threshold
+        quality = (0.0 if result.lost
+                   else float(np.clip(2.0 * (result.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1)))
+        tracker.motion.update(result.T_camera_body, quality)
+    if not result.lost:
+        tracker._last_good = result.T_camera_body.copy()  # the caller owns the returned array
+    return result
+
+
 class Tracker:
     """Tracks one body: `track(frame, T_camera_body) -> TrackResult`.
 
@@ -129,6 +154,8 @@ class Tracker:
         self.intrinsics = intrinsics
         self.config = config
         self.method = Method(templates, intrinsics, config)
+        self.depth = DepthModality(templates, intrinsics, config)
+        self._depth = None  # the current frame's depth image (prepare_depth), during track()
         self.histograms = ColorHistograms(config.histograms.n_bins)
         self.motion = ConstantVelocity(config.motion.gain)
         self.recovery = LocalSearch()  # any object with search(); note(lost) is called after each frame if it has one
@@ -155,24 +182,32 @@ class Tracker:
         return tracker
 
     # ------------------------------------------------------------------ the loop
-    def track(self, frame, T_camera_body) -> TrackResult:
-        """Refine T_camera_body (4x4, the pose predicted for this frame) on `frame` ((H, W, 3) uint8 RGB)."""
-        return self._track(frame, T_camera_body, refine=False)
+    def track(self, frame, T_camera_body, depth=None) -> TrackResult:
+        """Refine T_camera_body (4x4, the pose predicted for this frame) on `frame` ((H, W, 3) uint8 RGB)
+        and, if given, its depth image ((H, W) float metres registered to the frame, NaN or 0 = none:
+        rbot.depth_image), fused by the depth modality (TrackerConfig.depth)."""
+        return self._track(frame, T_camera_body, False, depth)
 
-    def refine(self, frame, T_camera_body) -> TrackResult:
+    def refine(self, frame, T_camera_body, depth=None) -> TrackResult:
         """The same loop on the frame of the last reset() or track() (e.g. the first frame, after
         reset): no prediction, and the change of pose is not taken for motion by the motion model."""
-        return self._track(frame, T_camera_body, refine=True)
+        return self._track(frame, T_camera_body, True, depth)
 
-    def _track(self, frame, T_camera_body, refine: bool) -> TrackResult:
+    def _track(self, frame, T_camera_body, refine: bool, depth=None) -> TrackResult:
+        frame, T_given = self.prepare_frame(frame), check_pose(T_camera_body)  # check inputs
+        self._depth = self.prepare_depth(depth)
+        try:
+            return self._track_prepared(frame, T_given, refine)
+        finally:
+            self._depth = None
+
+    def _track_prepared(self, frame, T_given, refine: bool) -> TrackResult:
         cfg = self.config
-        frame = self.prepare_frame(frame)                                      # check inputs
-        T_given = check_pose(T_camera_body)
         self.timers.clear()
         predict = cfg.motion.prediction and not refine
         start = self.motion.predict(T_given) if predict else T_given           # predict
         if not self._colour_model_ready(frame, start):                         # initialise the colour model
-            return self._remember(TrackResult(T_given, 0, 0.0, True, 0), refine, frame)
+            return remember(self, TrackResult(T_given, 0, 0.0, True, 0), refine, frame)
         method = self.method.for_frame(T_given, start)                         # a wider basin for fast motion
         result, T_final = self.iterate_and_evaluate(frame, T_given, start, method)  # iterations, confidence
         if predict:                                                           # doubtful: from the given pose,
@@ -183,7 +218,7 @@ class Tracker:
             self.timers.toc("recovery", t0)
         if T_final is not None and not (cfg.recovery.enabled and result.lost):         # update the colour model
             self.update_colour_model(frame, T_final)
-        return self._remember(result, refine, frame)                           # motion model, last good pose
+        return remember(self, result, refine, frame)                           # motion model, last good pose
 
     def initialize(self, frame, box, distance=None, rotation=None, n_candidates=None, min_contrast=None):
         """The pose in `box` (x, y, w, h px) without a pose given; resets there (rbot.initialize)."""
@@ -196,6 +231,15 @@ class Tracker:
         """Validate a raw frame and undistort it when the intrinsics carry distortion."""
         frame = check_frame(frame, self.intrinsics)
         return frame if self._undistort is None else self._undistort(frame)
+
+    def prepare_depth(self, depth):
+        """A raw depth image checked and undistorted like the frames (rbot.depth_image), or None when
+        there is none or the depth modality is off (config.depth.enabled, templates without points)."""
+        if depth is None or not self.config.depth.enabled or not self.depth.available:
+            return None
+        from .depth_image import undistort_depth
+
+        return undistort_depth(depth, self.intrinsics)
 
     def _colour_model_ready(self, frame, T) -> bool:
         """False when tracking cannot start: the body is behind the camera, or the colour model is
@@ -211,9 +255,13 @@ class Tracker:
         self._separability_ref = self.histograms.separability() if self.histograms.initialized else None
 
     def iterate(self, frame, T, iterations, fused: bool = True, method=None):
-        """Correspondence iterations `iterations` from T: (T, Newton steps)."""
-        return self.backend.iterations(self.method if method is None else method, self.histograms, frame, T,
-                                       iterations, self.occlusion, self.timers, fused)
+        """Correspondence iterations `iterations` from T (with the frame's depth, if any): (T, Newton steps)."""
+        method = self.method if method is None else method
+        if self._depth is not None:
+            return self.backend.iterations_with_depth(method, self.histograms, frame, T, iterations, self.depth,
+                                                      self._depth, self.occlusion, self.timers)
+        return self.backend.iterations(method, self.histograms, frame, T, iterations, self.occlusion, self.timers,
+                                       fused)
 
     def iterate_and_evaluate(self, frame, T_given, start, method):
         """All correspondence iterations of `method` from pose `start`, then the confidence at the
@@ -234,8 +282,12 @@ class Tracker:
         if self.config.confidence.normalised:
             ref = self._separability_ref if self.config.confidence.reference_separability else None
             confidence = min(1.0, confidence / max(self.histograms.separability() if ref is None else ref, 0.05))
+        depth_score = None if self._depth is None else self.depth.score(self._depth, T)
+        if depth_score is not None:
+            confidence = min(confidence, depth_score)
         self.timers.toc("confidence", t0)
-        return TrackResult(T, n_valid, confidence, confidence < self.config.confidence.lost_threshold, n_iter, view), T
+        lost = confidence < self.config.confidence.lost_threshold
+        return TrackResult(T, n_valid, confidence, lost, n_iter, view, depth_score=depth_score), T
 
     def update_colour_model(self, frame, T) -> bool:
         """Once per frame at the final pose: sample fg/bg pixels along the contour normals."""
@@ -243,26 +295,6 @@ class Tracker:
         ok = self.backend.update_colour_model(self.method, self.histograms, frame, T)
         self.timers.toc("colour_model", t0)
         return ok
-
-    def _remember(self, result: TrackResult, refine: bool = False, frame=None) -> TrackResult:
-        """Stage times into the result; the velocity (full from halfway between the lost threshold
-        and 1, none when lost; kept as it was by a refinement of the same frame) and the last good pose."""
-        result.timings_ms = dict(self.timers.ms)
-        self.history.record(result.T_camera_body, result.confidence, refine, frame, result.recovered)
-        note = getattr(self.recovery, "note", None)
-        if note is not None:
-            note(result.lost)
-        if refine:
-            if not result.lost:
-                self.motion.replace_last(result.T_camera_body)
-        elif self.config.motion.prediction:
-            thr = self.config.confidence.lost_threshold
-            quality = (0.0 if result.lost
-                       else float(np.clip(2.0 * (result.confidence - thr) / max(1.0 - thr, 1e-6), 0, 1)))
-            self.motion.update(result.T_camera_body, quality)
-        if not result.lost:
-            self._last_good = result.T_camera_body.copy()  # the caller owns the returned array
-        return result
 
     # ------------------------------------------------------------------ state
     def reset(self, frame=None, T_camera_body=None, _prepared: bool = False) -> None:

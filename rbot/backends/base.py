@@ -6,6 +6,10 @@ A backend provides
         distributions; occlusion(center (M, 2), Xc (M, 3)) -> keep mask, or None
     newton_steps(method, lines, T, i) -> (T, n_steps)
         the Tikhonov-damped Newton steps of correspondence iteration i (optimizer.n_update_iterations)
+    region_system(method, lines, T, i, j) -> (A (6, 6), g (6,), n_lines)
+        the region modality's linear system at T in Newton step j of iteration i
+    damped_step(method, T, A, g) -> (T, ok)
+        the Tikhonov-damped Newton step of a summed system (several modalities)
     confidence(lines) -> float in [0, 1]
         mean inside/outside contrast of the segment probabilities (lines built at the scored pose)
     update_colour_model(method, histograms, frame, T) -> bool
@@ -18,6 +22,8 @@ by a fused version when there is no timing (the compiled one does, without occlu
 rbot.occlusion.OcclusionMap).
 """
 from __future__ import annotations
+
+import numpy as np
 
 
 class Backend:
@@ -81,6 +87,42 @@ class Backend:
         if timers:
             timers.toc("optimisation", t0)
         return T, n
+
+    def iterations_with_depth(self, method, histograms, frame, T, iterations, depth_modality, depth, occlusion=None,
+                              timers=None):
+        """The correspondence iterations with the depth modality beside the region modality: per
+        iteration the region lines (without the lines the depth image shows occluded) and the
+        depth correspondences, then per Newton step the sum of both systems, damped and solved;
+        (T, n_steps)."""
+        cfg = method.config
+        in_depth = depth_modality.line_filter(depth)
+        if occlusion is None:
+            lines_occlusion = in_depth
+        else:
+            def lines_occlusion(center, Xc):
+                return occlusion(center, Xc) & in_depth(center, Xc)
+        n_steps = 0
+        for i in iterations:
+            t0 = timers.tic() if timers else 0.0
+            lines = self.lines(method, histograms, frame, T, cfg.lines.scale(i), None, lines_occlusion)
+            points = depth_modality.correspondences(depth, T, i)
+            if timers:
+                timers.toc("lines", t0)
+            t0 = timers.tic() if timers else 0.0
+            for j in range(cfg.optimizer.n_update_iterations):
+                A, g, n = np.zeros((6, 6)), np.zeros(6), 0
+                if lines is not None:
+                    A, g, n = self.region_system(method, lines, T, i, j)
+                if points is not None:
+                    A_d, g_d = depth_modality.system(points, T)
+                    A, g, n = A + A_d, g + g_d, n + len(points)
+                if n < cfg.lines.min_valid_lines:
+                    continue
+                T, ok = self.damped_step(method, T, A, g)
+                n_steps += ok
+            if timers:
+                timers.toc("optimisation", t0)
+        return T, n_steps
 
     def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
         """The correspondence iterations `iterations` (indices) of one frame from pose T; (T, n_steps).

@@ -88,6 +88,18 @@ class CompiledBackend(Backend):
             opt.n_update_iterations, opt.n_global_iterations, opt.learning_rate, opt.tikhonov_rotation,
             opt.tikhonov_translation, cfg.lines.min_valid_lines)
 
+    def region_system(self, method, lines, T, i, j):
+        cfg, cam = method.config, method.intrinsics
+        return _kernels.region_system(
+            T, lines.points_body, np.arange(len(lines)), lines.center, lines.normal, lines.k, lines.delta_r,
+            lines.mean, lines.variance, lines.prob, len(lines), method.line_weights(lines, i), cam.fx, cam.fy,
+            cam.cx, cam.cy, j < cfg.optimizer.n_global_iterations, cfg.optimizer.learning_rate)
+
+    def damped_step(self, method, T, A, g):
+        opt = method.config.optimizer
+        return _kernels.damped_step(np.ascontiguousarray(T), np.ascontiguousarray(A), np.ascontiguousarray(g),
+                                    opt.tikhonov_rotation, opt.tikhonov_translation)
+
     def confidence(self, lines) -> float:
         return float(min(max(_kernels.contour_contrast(lines.seg_f, lines.k, lines.delta_r, len(lines)), 0.0), 1.0))
 

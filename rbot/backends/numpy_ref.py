@@ -54,30 +54,37 @@ class NumpyBackend(Backend):
         return Lines(points_body=proj.points[sel], center=c[sel], normal=proj.normal[sel], k=k, delta_r=delta_r,
                      mean=mean, variance=var, prob=np.exp(logp), seg_f=seg_f, scale=scale)
 
-    def newton_steps(self, method, lines, T, i):
+    def region_system(self, method, lines, T, i, j):
         cfg, cam = method.config, method.intrinsics
         weight = method.line_weights(lines, i)
+        delta, J = residuals_and_jacobian(lines, T, cam.fx, cam.fy, cam.cx, cam.cy)
+        if j < cfg.optimizer.n_global_iterations:
+            dl = (lines.mean - delta) / lines.variance
+            keep = np.ones(len(delta), dtype=bool)
+        else:
+            dl, keep = local_derivative(lines, delta, cfg.optimizer.learning_rate)
+        w_h = np.where(keep, weight / lines.variance, 0.0)
+        return (J.T * w_h) @ J, J.T @ (weight * dl), int(keep.sum())
+
+    def damped_step(self, method, T, A, g):
+        opt = method.config.optimizer
+        theta = newton_step(g, -A, opt.tikhonov_rotation, opt.tikhonov_translation)
+        if theta is None:
+            return T, False
+        T_new = apply_update(T, theta)
+        if not np.all(np.isfinite(T_new)) or T_new[2, 3] <= 0:
+            return T, False
+        return T_new, True
+
+    def newton_steps(self, method, lines, T, i):
+        cfg = method.config
         n = 0
         for j in range(cfg.optimizer.n_update_iterations):
-            delta, J = residuals_and_jacobian(lines, T, cam.fx, cam.fy, cam.cx, cam.cy)
-            if j < cfg.optimizer.n_global_iterations:
-                dl = (lines.mean - delta) / lines.variance
-                keep = np.ones(len(delta), dtype=bool)
-            else:
-                dl, keep = local_derivative(lines, delta, cfg.optimizer.learning_rate)
-            if keep.sum() < cfg.lines.min_valid_lines:
+            A, g, kept = self.region_system(method, lines, T, i, j)
+            if kept < cfg.lines.min_valid_lines:
                 continue
-            w_h = np.where(keep, weight / lines.variance, 0.0)
-            g = J.T @ (weight * dl)
-            H = -(J.T * w_h) @ J
-            theta = newton_step(g, H, cfg.optimizer.tikhonov_rotation, cfg.optimizer.tikhonov_translation)
-            if theta is None:
-                continue
-            T_new = apply_update(T, theta)
-            if not np.all(np.isfinite(T_new)) or T_new[2, 3] <= 0:
-                continue
-            T = T_new
-            n += 1
+            T, ok = self.damped_step(method, T, A, g)
+            n += ok
         return T, n
 
     def confidence(self, lines) -> float:

@@ -1,0 +1,163 @@
+"""The depth modality (ICG's correspondence points): the surface the body shows a depth camera.
+
+Per correspondence iteration i, at the current pose T: the surface points of the closest view
+(Templates.surface_points, body frame) that face the camera are projected into the depth image;
+around each projection, in a window of `depth.radius(i)` metres sampled on an 11 x 11 grid, the
+measured 3-D point nearest to the model point is its correspondence P (none when it lies farther
+than the radius, or the window holds no measurement). A point whose measured depth at its
+projection lies `depth.occlusion_m` in front of it is occluded and left out (occluders nobody
+modelled: a hand, another object).
+
+The residual is point to plane along the model normal, e = n_c . (P - X_c), with standard
+deviation sigma = depth.standard_deviation(i) * z^2 (z in metres: the sensor's noise law). With the
+pose update of rbot.optimizer (X_c = R exp([w]x) (X_b + tau) + t) the derivative is exactly
+de/dw = n_b x P_b, de/dtau = -n_b at the update's origin, with P_b = R^T (P - t) the measured point in
+the body frame (the model normal turns with the body). The modality returns the region modality's
+convention: A = sum w J J^T (the Gauss-Newton negative Hessian of the log-likelihood) and
+g = -sum w e J (its gradient), w = 1 / sigma^2; the tracker adds them to the region terms before the
+damped Newton step. tests/test_depth_modality.py checks both against finite differences.
+
+Depth images are (H, W) float32 metres in the colour camera's pinhole model, NaN where there is
+no measurement (rbot.depth_image.check_depth makes them).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+WINDOW_HALF = 5  # the search window is sampled on (2 * WINDOW_HALF + 1)^2 pixels
+_OFFSETS = np.stack(np.meshgrid(np.arange(-WINDOW_HALF, WINDOW_HALF + 1),
+                                np.arange(-WINDOW_HALF, WINDOW_HALF + 1)), -1).reshape(-1, 2).astype(np.float64)
+_NEIGHBOURS = np.array([(du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1)], dtype=np.int64)
+MIN_POINTS = 10  # fewer depth correspondences (or scored points) than this: the modality says nothing
+
+
+@dataclass
+class DepthPoints:
+    """The depth correspondences of one iteration: body_points / body_normals (M, 3) the model
+    points and normals (body frame), measured (M, 3) their measured points (camera frame, m),
+    weight (M,) 1 / sigma^2 (1 / m^2)."""
+
+    body_points: np.ndarray
+    body_normals: np.ndarray
+    measured: np.ndarray
+    weight: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.weight)
+
+
+def _visible_points(templates, T, n: int):
+    """Closest view's first n surface points at pose T that face the camera: (X_b, n_b, X_c, n_c)."""
+    view = templates.closest_view(T)
+    Xb = templates.surface_points64[view, :n]
+    Nb = templates.surface_normals64[view, :n]
+    R, t = T[:3, :3], T[:3, 3]
+    Xc = Xb @ R.T + t
+    Nc = Nb @ R.T
+    front = (np.einsum("ij,ij->i", Nc, Xc) < 0) & (Xc[:, 2] > 1e-3)
+    return Xb[front], Nb[front], Xc[front], Nc[front]
+
+
+def _sample(depth, u, v):
+    """Measured depth (m) at the rounded pixels (u, v) (any shape); NaN outside the image."""
+    H, W = depth.shape
+    iu, iv = np.floor(u + 0.5).astype(np.int64), np.floor(v + 0.5).astype(np.int64)
+    inside = (iu >= 0) & (iu < W) & (iv >= 0) & (iv < H)
+    out = np.full(u.shape, np.nan)
+    out[inside] = depth[iv[inside], iu[inside]]
+    return out, iu, iv
+
+
+def _occluded(depth, u, v, z, occlusion_m: float) -> np.ndarray:
+    """(M,) True where the nearest measurement of the 3 x 3 pixels at (u, v) lies occlusion_m in
+    front of the model depth z."""
+    d, _, _ = _sample(depth, u[:, None] + _NEIGHBOURS[:, 0], v[:, None] + _NEIGHBOURS[:, 1])
+    with np.errstate(invalid="ignore"):
+        nearest = np.nanmin(np.where(np.isfinite(d), d, np.inf), axis=1)
+    return nearest < z - occlusion_m
+
+
+class DepthModality:
+    """templates: rbot.Templates with surface points; intrinsics: the pinhole camera the depth
+    image is registered to; config: the TrackerConfig (its `depth` section)."""
+
+    def __init__(self, templates, intrinsics, config):
+        self.templates = templates
+        self.intrinsics = intrinsics
+        self.config = config
+        self.n_points = min(config.depth.n_points, templates.surface_points.shape[1])
+
+    @property
+    def available(self) -> bool:
+        """Whether the templates carry surface points (files of format 2 do)."""
+        return self.n_points > 0
+
+    def correspondences(self, depth, T, i: int) -> DepthPoints | None:
+        """The measured point of every visible model point at pose T in iteration i, or None when
+        fewer than MIN_POINTS were found."""
+        cfg, cam = self.config.depth, self.intrinsics
+        Xb, Nb, Xc, _ = _visible_points(self.templates, T, self.n_points)
+        if len(Xb) < MIN_POINTS:
+            return None
+        z = Xc[:, 2]
+        u, v = cam.fx * Xc[:, 0] / z + cam.cx, cam.fy * Xc[:, 1] / z + cam.cy
+        keep = ~_occluded(depth, u, v, z, cfg.occlusion_m)
+        r = cfg.radius(i)
+        step = np.maximum(cam.fx * r / (z * WINDOW_HALF), 1.0)  # px between window samples
+        su = u[:, None] + step[:, None] * _OFFSETS[:, 0]
+        sv = v[:, None] + step[:, None] * _OFFSETS[:, 1]
+        d, iu, iv = _sample(depth, su, sv)
+        P = np.stack([(iu - cam.cx) / cam.fx * d, (iv - cam.cy) / cam.fy * d, d], -1)  # (M, K, 3)
+        dist2 = np.where(np.isfinite(d), ((P - Xc[:, None, :]) ** 2).sum(-1), np.inf)
+        best = np.argmin(dist2, axis=1)
+        rows = np.arange(len(Xb))
+        keep &= dist2[rows, best] <= r * r
+        if keep.sum() < MIN_POINTS:
+            return None
+        sigma = cfg.standard_deviation(i) * z[keep] ** 2
+        return DepthPoints(Xb[keep], Nb[keep], P[rows, best][keep], 1.0 / (sigma * sigma))
+
+    def system(self, points: DepthPoints, T):
+        """(A (6, 6), g (6,)) of the depth residuals at pose T (see the module docstring)."""
+        R, t = T[:3, :3], T[:3, 3]
+        Xc = points.body_points @ R.T + t
+        Nc = points.body_normals @ R.T
+        e = np.einsum("ij,ij->i", Nc, points.measured - Xc)
+        Pb = (points.measured - t) @ R
+        J = np.column_stack([np.cross(points.body_normals, Pb), -points.body_normals])
+        w = points.weight
+        return (J.T * w) @ J, -(J.T @ (w * e))
+
+    def negative_log_likelihood(self, points: DepthPoints, T) -> float:
+        """1/2 sum w e^2 at pose T (the correspondences held fixed): what system() linearises."""
+        R, t = T[:3, :3], T[:3, 3]
+        e = np.einsum("ij,ij->i", points.body_normals @ R.T, points.measured - (points.body_points @ R.T + t))
+        return 0.5 * float(np.sum(points.weight * e * e))
+
+    def score(self, depth, T) -> float | None:
+        """The share of the visible, unoccluded model points with a measurement whose measured
+        depth lies within depth.score_tolerance_m of the model at pose T; None when fewer than
+        MIN_POINTS were measured (no depth to judge by)."""
+        cfg, cam = self.config.depth, self.intrinsics
+        _, _, Xc, _ = _visible_points(self.templates, T, self.n_points)
+        if len(Xc) < MIN_POINTS:
+            return None
+        z = Xc[:, 2]
+        u, v = cam.fx * Xc[:, 0] / z + cam.cx, cam.fy * Xc[:, 1] / z + cam.cy
+        d, _, _ = _sample(depth, u, v)
+        measured = np.isfinite(d) & ~_occluded(depth, u, v, z, cfg.occlusion_m)
+        if measured.sum() < MIN_POINTS:
+            return None
+        return float(np.mean(np.abs(d[measured] - z[measured]) <= cfg.score_tolerance_m))
+
+    def line_filter(self, depth):
+        """occlusion(center (M, 2), Xc (M, 3)) -> keep mask for the region lines: False where the
+        depth image shows something occlusion_m in front of the line's contour point."""
+        occ = self.config.depth.occlusion_m
+
+        def keep(center, Xc):
+            return ~_occluded(depth, center[:, 0], center[:, 1], Xc[:, 2], occ)
+
+        return keep

@@ -1,0 +1,198 @@
+"""The depth modality: its gradient and Hessian against finite differences, its surface model,
+and region + depth on rendered RGB-D frames (convergence, both backends alike, occluders nobody
+modelled, the depth score, and colour-only results unchanged)."""
+import numpy as np
+import pytest
+from conftest import requires_render
+
+from rbot import RBOT_INTRINSICS, Tracker, TrackerConfig
+from rbot.bench.metrics import pose_errors
+from rbot.depth_modality import DepthModality, DepthPoints
+from rbot.geometry import exp_so3
+from rbot.optimizer import apply_update
+
+CAM = RBOT_INTRINSICS
+
+
+def _points(rng, on_planes: bool):
+    """50 model points and normals at a pose, their measured points on the tangent planes (or off them)."""
+    Xb = rng.normal(size=(50, 3)) * 0.05
+    Nb = rng.normal(size=(50, 3))
+    Nb /= np.linalg.norm(Nb, axis=1, keepdims=True)
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(np.array([0.3, -0.2, 0.5]))
+    T[:3, 3] = [0.02, -0.01, 0.6]
+    Xc = Xb @ T[:3, :3].T + T[:3, 3]
+    off = rng.normal(size=(50, 3)) * 0.01
+    if on_planes:  # residual 0: the measured point slides in the model point's tangent plane
+        Nc = Nb @ T[:3, :3].T
+        off -= np.einsum("ij,ij->i", off, Nc)[:, None] * Nc
+    return DepthPoints(Xb, Nb, Xc + off, rng.uniform(1e3, 1e4, 50)), T
+
+
+def test_the_gradient_is_the_derivative_of_the_negative_log_likelihood(rng):
+    """g = -d/dtheta of 1/2 sum w e^2 under the optimizer's update (rotation and translation in the
+    body frame), central differences at h = 1e-6: the difference's error is O(h^2) ~ 1e-12 of the
+    curvature plus the rounding of the sum (~1e-16 / h relative), far below 1e-6."""
+    points, T = _points(rng, on_planes=False)
+    mod = DepthModality.__new__(DepthModality)
+    _, g = mod.system(points, T)
+    h = 1e-6
+    fd = np.array([(mod.negative_log_likelihood(points, apply_update(T, h * e))
+                    - mod.negative_log_likelihood(points, apply_update(T, -h * e))) / (2 * h) for e in np.eye(6)])
+    assert np.abs(fd + g).max() < 1e-6 * np.abs(g).max()
+
+
+def test_the_hessian_is_exact_where_the_residuals_vanish(rng):
+    """A = sum w J J^T is the Gauss-Newton Hessian; with every residual 0 it is the exact second
+    derivative of the negative log-likelihood (the dropped term is sum w e d2e), here by central
+    differences of the gradient at h = 1e-5 (error O(h^2) of the third derivative: ~1e-8 relative)."""
+    points, T = _points(rng, on_planes=True)
+    mod = DepthModality.__new__(DepthModality)
+    A, _ = mod.system(points, T)
+    h = 1e-5
+
+    def f(theta):
+        return mod.negative_log_likelihood(points, apply_update(T, theta))
+
+    H = np.zeros((6, 6))
+    for a in range(6):
+        for b in range(6):
+            ea, eb = h * np.eye(6)[a], h * np.eye(6)[b]
+            H[a, b] = (f(ea + eb) - f(ea - eb) - f(-ea + eb) + f(-ea - eb)) / (4 * h * h)
+    assert np.abs(H - A).max() < 1e-4 * np.abs(A).max()
+
+
+def test_surface_points_lie_on_the_surface_each_view_sees(templates_cache):
+    """Every view's surface points face its camera (normal towards it) and lie in front of nothing
+    else of the mesh: a ray from the view camera to a point hits the mesh first at that point."""
+    body, t = templates_cache("drill")
+    mesh = body.merged_mesh()
+    assert t.surface_points.shape == (t.n_views, t.config.n_surface_points, 3) == t.surface_normals.shape
+    for v in (0, 17, t.n_views - 1):
+        cam = -t.orientations[v] * t.config.sphere_radius
+        p, n = t.surface_points[v].astype(np.float64), t.surface_normals[v].astype(np.float64)
+        assert np.all(np.einsum("ij,ij->i", n, cam - p) > 0)
+        d = p - cam
+        dist = np.linalg.norm(d, axis=1)
+        hits, rays, _ = mesh.ray.intersects_location(np.tile(cam, (len(p), 1)), d / dist[:, None],
+                                                     multiple_hits=False)
+        first = np.full(len(p), np.inf)
+        first[rays] = np.linalg.norm(hits - cam, axis=1)
+        assert np.all(np.abs(first - dist) < 1e-4)  # embree's float32 hit, ~1e-7 of 0.8 m, with margin
+
+
+@pytest.fixture(scope="module")
+def rgbd(templates_cache):
+    """The drill rendered over a photograph at a pose, with the renderer's depth and a wall 1.5 m away."""
+    from rbot.bench.render import Renderer
+    from rbot.bench.sequence import MovingBackground
+
+    body, t = templates_cache("drill")
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(np.array([0.4, 2.2, 0.3]))
+    T[:3, 3] = [0.03, -0.02, 0.6]
+    bg = MovingBackground(CAM, 2, seed=0).frame(0)
+    r = Renderer(CAM, [body]).render([T], background=bg, masks=False)
+    depth = r.depth.copy()
+    depth[depth == 0] = 1.5
+    return t, T, r.rgb, depth
+
+
+def _perturbed(T, rng, deg=6.0, m=0.01):
+    P = T.copy()
+    P[:3, :3] = exp_so3(rng.normal(size=3) * np.radians(deg)) @ T[:3, :3]
+    P[:3, 3] += rng.normal(size=3) * m
+    return P
+
+
+def _track(t, frame, T, P, depth, config=None, backend="auto"):
+    tr = Tracker(t, CAM, config, backend=backend)
+    tr.reset(frame, T)
+    return tr.track(frame, P, depth=depth)
+
+
+@requires_render
+def test_region_and_depth_converge_nearer_than_region_alone(rgbd):
+    t, T, frame, depth = rgbd
+    rng = np.random.default_rng(3)
+    starts = [_perturbed(T, rng) for _ in range(5)]
+    rgb = [pose_errors(_track(t, frame, T, P, None).T_camera_body, T) for P in starts]
+    both = [pose_errors(_track(t, frame, T, P, depth).T_camera_body, T) for P in starts]
+    assert max(e[0] for e in both) < 0.003 and max(e[1] for e in both) < 1.0, both
+    assert np.median([e[0] for e in both]) < np.median([e[0] for e in rgb]), (rgb, both)
+
+
+@requires_render
+def test_both_backends_take_the_same_rgbd_steps(rgbd):
+    """The region system of the compiled kernels and of the numpy reference agree to ~1e-12; the
+    depth system is shared: the poses agree to 1e-9 after a whole frame."""
+    t, T, frame, depth = rgbd
+    P = _perturbed(T, np.random.default_rng(4))
+    a = _track(t, frame, T, P, depth, backend="numba").T_camera_body
+    b = _track(t, frame, T, P, depth, backend="numpy").T_camera_body
+    assert np.abs(a - b).max() < 1e-9
+
+
+@requires_render
+def test_an_occluder_nobody_modelled_is_left_out(rgbd):
+    """A flat green slab 8 cm in front of the body over the left half of its image (a hand nobody
+    modelled), in colour and depth: the model points and region lines it covers are left out, and
+    the pose converges as near as on the clean frame (the same 5 starts; colour alone beside it)."""
+    t, T, frame, depth = rgbd
+    u0 = CAM.fx * T[0, 3] / T[2, 3] + CAM.cx
+    left = np.arange(depth.shape[1]) < u0 - 10
+    covered, occluded = frame.copy(), depth.copy()
+    covered[:, left] = (90, 140, 60)
+    occluded[:, left] = T[2, 3] - 0.08
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        P = _perturbed(T, rng)
+        tr = Tracker(t, CAM)
+        tr.reset(frame, T)  # the colour model learnt before the occluder came
+        e_t, e_r = pose_errors(tr.track(covered, P, depth=occluded).T_camera_body, T)
+        assert e_t < 0.003 and e_r < 1.0, (e_t, e_r)
+
+
+@requires_render
+def test_the_depth_score_sees_a_pose_the_outline_cannot_tell(rgbd):
+    """The right pose explains the measured surface (score near 1); the body 4 cm farther along the
+    line of sight, which moves the outline by a few pixels only, explains almost none of it, and
+    the frame's confidence is the lesser of the two scores."""
+    t, T, frame, depth = rgbd
+    tr = Tracker(t, CAM)
+    tr.reset(frame, T)
+    tr._depth = tr.prepare_depth(depth)
+    good, _ = tr.evaluate(frame, T, T, 0)
+    far = T.copy()
+    far[:3, 3] *= (T[2, 3] - 0.04) / T[2, 3]
+    bad, _ = tr.evaluate(frame, far, far, 0)
+    assert good.depth_score > 0.9 and bad.depth_score < 0.2, (good.depth_score, bad.depth_score)
+    assert bad.confidence <= bad.depth_score and bad.lost
+
+
+@requires_render
+def test_colour_only_is_unchanged_by_a_depth_the_config_turns_off(rgbd):
+    """depth.enabled = False (`--modalities region`): the depth image is ignored and every pose is
+    the colour-only one to the bit; a frame without depth gives depth_score None."""
+    t, T, frame, depth = rgbd
+    P = _perturbed(T, np.random.default_rng(6))
+    off = TrackerConfig(depth=dict(enabled=False))
+    a = _track(t, frame, T, P, None)
+    b = _track(t, frame, T, P, depth, off)
+    assert np.array_equal(a.T_camera_body, b.T_camera_body) and a.depth_score is None is b.depth_score
+
+
+def test_bad_depth_is_refused_before_tracking(templates_cache):
+    from rbot import InputError
+
+    _, t = templates_cache("drill")
+    tr = Tracker(t, CAM)
+    frame = np.zeros((CAM.height, CAM.width, 3), np.uint8)
+    T = np.eye(4)
+    T[2, 3] = 0.6
+    for bad, says in ((np.zeros((10, 10), np.float32), "but the camera is"),
+                      (np.full((CAM.height, CAM.width), 600, np.uint16), "uint16"),
+                      (np.full((CAM.height, CAM.width), 600.0, np.float32), "millimetres")):
+        with pytest.raises(InputError, match=says):
+            tr.track(frame, T, depth=bad)
