@@ -187,15 +187,17 @@ def _bodies():
 def test_rendered_rgbd_sequence_reads_back_with_depth(tmp_path):
     import cv2
 
+    from rbot.bench.dataset import RbotDataset
     from rbot.bench.render import Renderer
     from rbot.bench.rgbd import write_rgbd_sequence
-    from rbot.bench.sequence import MovingBackground, SequenceSpec
+    from rbot.bench.sequence import MovingBackground, SequenceSpec, write_sequence
 
     body, occ = _bodies()
     spec = SequenceSpec(n_frames=3, seed=4, variants=("b_dynamiclight",), intrinsics=SMALL)
     write_rgbd_sequence(tmp_path / "n", {"house": body}, occ, spec, progress=False)
     write_rgbd_sequence(tmp_path / "c", {"house": body}, occ, spec, depth_noise="none", progress=False)
-    ds, clean = BopDataset(tmp_path / "n"), BopDataset(tmp_path / "c")
+    write_sequence(tmp_path / "rbot", {"house": body}, occ, spec, progress=False)
+    ds, clean, rbot = BopDataset(tmp_path / "n"), BopDataset(tmp_path / "c"), RbotDataset(tmp_path / "rbot")
     scene = "test/000012"  # object 1, variant 2
     assert ds.objects == ["obj_000001"] and ds.variants_of("obj_000001") == [scene] and ds.has_depth("obj_000001",
                                                                                                      scene)
@@ -204,11 +206,13 @@ def test_rendered_rgbd_sequence_reads_back_with_depth(tmp_path):
     cams = json.loads((tmp_path / "n" / scene / "scene_camera.json").read_text())
     assert cams["0"]["depth_scale"] == 0.1
     P = ds.poses_of("obj_000001", scene)
+    np.testing.assert_allclose(P, rbot.poses_first, rtol=0, atol=1e-12)  # the RBOT layout's trajectory
     plane = MovingBackground(SMALL, 3, seed=4).depth(0)
     r = Renderer(SMALL, [body])
     for i in range(3):
         assert ds.frame("obj_000001", scene, i).shape == (256, 320, 3)
         np.testing.assert_array_equal(ds.frame("obj_000001", scene, i), clean.frame("obj_000001", scene, i))
+        np.testing.assert_array_equal(ds.frame("obj_000001", scene, i), rbot.frame("house", "b_dynamiclight", i))
         truth = r.render([P[i]], masks=False).depth
         obj = truth > 0
         expect = np.where(obj, truth, plane)
