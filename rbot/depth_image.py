@@ -228,10 +228,13 @@ def _rays(intrinsics: Intrinsics) -> np.ndarray:
 
 def register_depth(depth, depth_intrinsics: Intrinsics, color_intrinsics: Intrinsics, T_color_depth) -> np.ndarray:
     """The depth image of a depth camera (its own intrinsics, distortion allowed) -> the depth the colour
-    camera's undistorted image (color_intrinsics.pinhole()) sees, float32 metres, NaN where no depth
-    point lands. T_color_depth (4x4, metres) maps depth-camera points into the colour camera. Each
-    valid depth pixel is back-projected, moved, projected and spread over the colour pixels its
-    footprint covers; the nearest point wins (z-buffer), so the background does not show through."""
+    camera's undistorted image (color_intrinsics.pinhole()) sees, float32 metres, NaN where the depth
+    camera saw nothing. T_color_depth (4x4, metres) maps depth-camera points into the colour camera.
+    Each valid depth pixel is back-projected, moved, projected and spread over the colour pixels its
+    footprint covers (the nearest point wins: a z-buffer, so the background does not show through);
+    every depth is then moved onto the depth camera's surface where the colour ray meets it
+    (_onto_the_surface), so that tilted surfaces are exact to well under a millimetre; at depth edges
+    a pixel keeps the depth of the nearest point landing on it (within a pixel)."""
     from .geometry import check_pose
 
     if not isinstance(depth_intrinsics, Intrinsics) or not isinstance(color_intrinsics, Intrinsics):
@@ -242,17 +245,15 @@ def register_depth(depth, depth_intrinsics: Intrinsics, color_intrinsics: Intrin
     out = np.full(color.width * color.height, np.inf, dtype=np.float32)
     flat = d.ravel()
     ok = ~np.isnan(flat)
-    if not ok.any():
-        return np.full(color.shape, np.nan, dtype=np.float32)
     z_d = flat[ok].astype(np.float64)
     xy = _rays(depth_intrinsics)[ok]
-    P = np.stack([xy[:, 0] * z_d, xy[:, 1] * z_d, z_d], axis=1) @ T[:3, :3].T + T[:3, 3]
-    front = P[:, 2] > 1e-6
-    P, z_d = P[front], z_d[front]
-    z = P[:, 2]
-    u = color.fx * P[:, 0] / z + color.cx
-    v = color.fy * P[:, 1] / z + color.cy
-    # half the footprint of a depth pixel in the colour image: the ratio of focal lengths and of depths
+    x_d, y_d = xy[:, 0] * z_d, xy[:, 1] * z_d
+    X, Y, z = ((T[k, 0] * x_d + T[k, 1] * y_d) + (T[k, 2] * z_d + T[k, 3]) for k in range(3))  # into the colour camera
+    front = z > 1e-6
+    X, Y, z, z_d = X[front], Y[front], z[front], z_d[front]
+    u = color.fx * X / z + color.cx
+    v = color.fy * Y / z + color.cy
+    # half the footprint of a depth pixel in the colour image (the ratios of focal lengths and of depths)
     hu = 0.5 * (color.fx / depth_intrinsics.fx) * (z_d / z) + 0.02
     hv = 0.5 * (color.fy / depth_intrinsics.fy) * (z_d / z) + 0.02
     u0, u1 = np.ceil(u - hu), np.floor(u + hu)
@@ -269,9 +270,7 @@ def register_depth(depth, depth_intrinsics: Intrinsics, color_intrinsics: Intrin
             m = (uu <= u1) & (vv <= v1) & (uu >= 0) & (uu <= color.width - 1) & (vv >= 0) & (vv <= color.height - 1)
             np.minimum.at(out, vv[m].astype(np.intp) * color.width + uu[m].astype(np.intp), z32[m])
     out[np.isinf(out)] = np.nan
-    out = out.reshape(color.shape)
-    _refine_on_the_surface(out, d, depth_intrinsics, color, T)
-    return out
+    return _onto_the_surface(out.reshape(color.shape), d, depth_intrinsics, color, T)
 
 
 #: Depth pixels around a point farther apart than this (m, or this fraction of the depth, or the step
@@ -279,25 +278,32 @@ def register_depth(depth, depth_intrinsics: Intrinsics, color_intrinsics: Intrin
 EDGE_STEP_M, EDGE_STEP_FRACTION, EDGE_SLOPE = 0.01, 0.02, 5.67
 
 
-def _refine_on_the_surface(out, d, depth_intrinsics: Intrinsics, color: Intrinsics, T, iterations: int = 2) -> None:
-    """In place: the splatted depth of each colour pixel (constant over a depth pixel's footprint) moved
-    onto the depth camera's surface, bilinear between the 3-D points of the four depth pixels around
-    where the colour ray meets it (a fixed-point iteration, converging in 2-3 steps for a baseline of
-    centimetres); pixels whose four depth pixels straddle an edge keep the splatted (nearest) depth."""
+@lru_cache(maxsize=4)
+def _color_rays(color: Intrinsics):
+    v, u = np.mgrid[0:color.height, 0:color.width].astype(np.float64)
+    return (u - color.cx) / color.fx, (v - color.cy) / color.fy
+
+
+def _onto_the_surface(z, d, depth_intrinsics: Intrinsics, color: Intrinsics, T, iterations: int = 3) -> np.ndarray:
+    """The first depth z of each colour pixel (constant over a depth pixel's footprint) moved onto the
+    depth camera's surface: bilinear between the 3-D points of the four depth pixels around where the
+    colour ray meets it, a fixed-point iteration (the error shrinks by about the baseline over the
+    distance per step). A pixel whose four depth pixels straddle an edge (or a missing measurement)
+    keeps its first depth."""
     import cv2
 
-    rows, cols = np.nonzero(~np.isnan(out))
-    if rows.size == 0:
-        return
-    rx, ry = (cols - color.cx) / color.fx, (rows - color.cy) / color.fy
-    z = out[rows, cols].astype(np.float64)
-    xy = _rays(depth_intrinsics)
-    flat = d.ravel().astype(np.float64)
-    px, py, pz = xy[:, 0] * flat, xy[:, 1] * flat, flat  # back-projected depth pixels (NaN: none)
-    R, t = T[:3, :3], T[:3, 3]
-    h, w = d.shape
     fi = depth_intrinsics
-    done = np.zeros(rows.size, dtype=bool)
+    h, w = d.shape
+    pts = np.concatenate([_rays(fi).reshape(h, w, 2) * d[..., None], d[..., None]], axis=2).astype(np.float32)
+    dz = np.where(np.isnan(d), np.inf, d)
+    hi = np.maximum(np.maximum(dz[:-1, :-1], dz[:-1, 1:]), np.maximum(dz[1:, :-1], dz[1:, 1:]))
+    lo = np.minimum(np.minimum(dz[:-1, :-1], dz[:-1, 1:]), np.minimum(dz[1:, :-1], dz[1:, 1:]))
+    with np.errstate(invalid="ignore"):
+        spread = np.pad((hi - lo).astype(np.float32), ((0, 1), (0, 1)), constant_values=np.inf)
+    spread[np.isnan(spread)] = np.inf  # inf - inf: no measurement
+    rx, ry = _color_rays(color)
+    R, t = T[:3, :3], T[:3, 3]
+    z = z.astype(np.float64)
     step = np.maximum(np.maximum(EDGE_STEP_M, EDGE_STEP_FRACTION * z), EDGE_SLOPE * z / min(fi.fx, fi.fy))
     for _ in range(iterations):
         cx_, cy_, cz_ = rx * z - t[0], ry * z - t[1], z - t[2]
@@ -306,32 +312,20 @@ def _refine_on_the_surface(out, d, depth_intrinsics: Intrinsics, color: Intrinsi
         Z = R[0, 2] * cx_ + R[1, 2] * cy_ + R[2, 2] * cz_
         with np.errstate(divide="ignore", invalid="ignore"):
             if fi.has_distortion:
-                P = np.stack([X, Y, Z], axis=1)
-                uv = cv2.projectPoints(P, np.zeros(3), np.zeros(3), fi.K,
-                                       np.asarray(fi.distortion, np.float64))[0].reshape(-1, 2)
-                u, v = uv[:, 0], uv[:, 1]
+                uv = cv2.projectPoints(np.stack([X, Y, Z], -1).reshape(-1, 3), np.zeros(3), np.zeros(3), fi.K,
+                                       np.asarray(fi.distortion, np.float64))[0].reshape(z.shape + (2,))
+                u, v = uv[..., 0], uv[..., 1]
             else:
                 u, v = fi.fx * X / Z + fi.cx, fi.fy * Y / Z + fi.cy
-            ok = (Z > 1e-6) & (u >= 0) & (v >= 0) & (u < w - 1) & (v < h - 1)
-        u0, v0 = np.floor(np.where(ok, u, 0)), np.floor(np.where(ok, v, 0))
-        a, b = np.where(ok, u - u0, 0), np.where(ok, v - v0, 0)
-        k = v0.astype(np.intp) * w + u0.astype(np.intp)
-        ks = (k, k + 1, k + w, k + w + 1)
-        wts = ((1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b)
-        zs = [pz[j] for j in ks]
+            ok = (Z > 1e-6) & (u >= 0) & (v >= 0) & (u < w - 1) & (v < h - 1)  # NaN fails
+        u, v = np.where(ok, u, -1).astype(np.float32), np.where(ok, v, -1).astype(np.float32)
+        Q = cv2.remap(pts, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(np.nan,) * 3)
+        sp = spread[np.clip(np.floor(v), 0, h - 1).astype(np.intp), np.clip(np.floor(u), 0, w - 1).astype(np.intp)]
+        z_new = R[2, 0] * Q[..., 0] + R[2, 1] * Q[..., 1] + R[2, 2] * Q[..., 2] + t[2]
         with np.errstate(invalid="ignore"):
-            spread = np.maximum(np.maximum(zs[0], zs[1]), np.maximum(zs[2], zs[3])) \
-                - np.minimum(np.minimum(zs[0], zs[1]), np.minimum(zs[2], zs[3]))
-            ok &= spread <= step  # NaN (no depth) fails too
-        qx = sum(wt * px[j] for wt, j in zip(wts, ks))
-        qy = sum(wt * py[j] for wt, j in zip(wts, ks))
-        qz = sum(wt * zj for wt, zj in zip(wts, zs))
-        z_new = R[2, 0] * qx + R[2, 1] * qy + R[2, 2] * qz + t[2]
-        with np.errstate(invalid="ignore"):
-            ok &= np.abs(z_new - z) <= step
+            ok &= (sp <= step) & (np.abs(z_new - z) <= step)
         z = np.where(ok, z_new, z)
-        done |= ok
-    out[rows[done], cols[done]] = z[done].astype(np.float32)
+    return z.astype(np.float32)
 
 
 @lru_cache(maxsize=2)
