@@ -260,6 +260,9 @@ def test_render_sequence_depth_command(tmp_path, capsys):
     assert "would be replaced" in capsys.readouterr().err and mesh.read_bytes() == before
     with pytest.raises(SystemExit):
         main(["render-sequence", str(tmp_path / "x"), "--depth", "--depth-noise", "perfect"])
+    capsys.readouterr()
+    assert main(["render-sequence", str(tmp_path / "x"), "--depth-noise", "none", "--quiet"]) == 1
+    assert "give --depth too" in capsys.readouterr().err
     assert not Path(tmp_path / "x").exists()
 
 

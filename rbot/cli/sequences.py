@@ -11,7 +11,7 @@ from .evaluate import make_tracker_factory
 
 def add_render_sequence_parser(sub):
     p = sub.add_parser("render-sequence", help="render RBOT-style sequences with ground truth (pyrender/OSMesa)")
-    p.add_argument("root", help="output folder (RBOT layout)")
+    p.add_argument("root", help="output folder (RBOT layout; BOP layout with --depth)")
     p.add_argument("--mesh", action="append", default=None,
                    help="mesh file to render (repeatable; default: the bundled meshes)")
     p.add_argument("--unit", default="m", help="unit of the --mesh files (mm, cm, m or metres per unit)")
@@ -31,7 +31,7 @@ def add_render_sequence_parser(sub):
                    help="render them on a Dask cluster (the output folder must be shared by the workers)")
     p.add_argument("--depth", action="store_true",
                    help="RGB-D: write the BOP layout with depth/ images (one scene per object and variant)")
-    p.add_argument("--depth-noise", default="realsense", choices=["realsense", "none"],
+    p.add_argument("--depth-noise", default=None, choices=["realsense", "none"],
                    help="with --depth: the structured-light sensor model (default) or the clean rendered depth")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=render_sequence)
@@ -87,6 +87,8 @@ def render_sequence(args) -> int:
     paths = args.mesh or [str(p) for p in sorted(BUNDLED.glob("*.obj"))]
     check_output_dir(args.root, inputs=paths + [args.occluder], what="sequence folder")
     depth = getattr(args, "depth", False)
+    if getattr(args, "depth_noise", None) is not None and not depth:
+        raise InputError("--depth-noise sets the depth images' sensor model: give --depth too")
     if depth:
         from ..bench.rgbd import rgbd_outputs
 
@@ -127,13 +129,14 @@ def _render_rgbd(args, bodies, occluder, spec, t0) -> int:
     from ..bench.rgbd import SPLIT, scene_id, write_rgbd_sequence
     from ..bench.sequence import motion_statistics
 
-    root = write_rgbd_sequence(args.root, bodies, occluder, spec, depth_noise=args.depth_noise,
+    noise = args.depth_noise or "realsense"
+    root = write_rgbd_sequence(args.root, bodies, occluder, spec, depth_noise=noise,
                                progress=not args.quiet, workers=args.workers, scheduler=args.scheduler)
     ds = BopDataset(root)
     first = f"{SPLIT}/{scene_id(1, spec.variants[0]):06d}"
     st = motion_statistics(ds.poses_of("obj_000001", first), max(b.diameter for b in bodies.values()))
     print(f"{root}: {len(bodies)} objects x {len(spec.variants)} variants x {args.frames} frames, RGB-D in the BOP "
-          f"layout (scenes {SPLIT}/NNNNNN, rbot_scenes.json; depth noise {args.depth_noise}) in "
+          f"layout (scenes {SPLIT}/NNNNNN, rbot_scenes.json; depth noise {noise}) in "
           f"{time.perf_counter() - t0:.0f} s; motion per frame {st['translation_mm']['mean']:.1f} mm / "
           f"{st['rotation_deg']['mean']:.1f} deg, depth {st['depth_m'][0]:.2f}-{st['depth_m'][1]:.2f} m")
     return 0
