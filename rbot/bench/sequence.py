@@ -342,27 +342,28 @@ def _other_poses(path: Path, poses: np.ndarray) -> bool:
 def frame_images(spec: SequenceSpec, i: int, background, r1, r2, pose, occ_pose, light) -> tuple[dict, dict]:
     """Frame i of every variant of spec: {variant: (H, W, 3) uint8 as written (after the camera blur)}
     and {variant: (H, W) float32 rendered depth (m, 0 where empty; the occluder's in d_occlusion)}.
-    r1 renders the body, r2 the body and the occluder (None without d_occlusion)."""
+    r1 renders the body, r2 the body and the occluder (None without d_occlusion); a renderer whose
+    results have no depth (a stand-in that renders colour only) gives None depths."""
     import cv2
 
     out, depth = {}, {}
     if "a_regular" in spec.variants:
         res = r1.render([pose], _lighting("fixed", i, None), background, masks=False)
-        out["a_regular"], depth["a_regular"] = res.rgb, res.depth
+        out["a_regular"], depth["a_regular"] = res.rgb, getattr(res, "depth", None)
     if "b_dynamiclight" in spec.variants or "c_noisy" in spec.variants:
         res = r1.render([pose], _lighting("dynamic", i, light), background, masks=False)
-        dyn = res.rgb
-        out["b_dynamiclight"], depth["b_dynamiclight"] = dyn, res.depth
+        dyn, dyn_depth = res.rgb, getattr(res, "depth", None)
+        out["b_dynamiclight"], depth["b_dynamiclight"] = dyn, dyn_depth
         if "c_noisy" in spec.variants:
             nrng = np.random.default_rng([spec.seed, 99, i])
             clean = dyn
             if spec.noise_order == "blur_then_noise" and spec.blur_sigma > 0:
                 clean = cv2.GaussianBlur(dyn, (0, 0), spec.blur_sigma)
             noisy = clean.astype(np.float32) + nrng.normal(0, spec.noise_sigma, dyn.shape).astype(np.float32)
-            out["c_noisy"], depth["c_noisy"] = np.clip(noisy, 0, 255).astype(np.uint8), res.depth
+            out["c_noisy"], depth["c_noisy"] = np.clip(noisy, 0, 255).astype(np.uint8), dyn_depth
     if r2 is not None:
         res = r2.render([pose, occ_pose], _lighting("dynamic", i, light), background, masks=False)
-        out["d_occlusion"], depth["d_occlusion"] = res.rgb, res.depth
+        out["d_occlusion"], depth["d_occlusion"] = res.rgb, getattr(res, "depth", None)
     images = {}
     for v in spec.variants:
         img = out[v]
