@@ -11,8 +11,9 @@ inf: no surface) into a measurement, float32 metres with NaN where the sensor gi
 2. no return at grazing angles: the surface normal (from the depth gradients, the smaller one-sided
    difference so that an edge does not tilt the surface beside it) more than `grazing_deg` from the
    line of sight;
-3. lateral jitter: the image is resampled at coordinates moved by N(0, lateral_jitter_px) per pixel
-   and axis, nearest neighbour (a measured point belongs to a nearby pixel's surface);
+3. lateral jitter: the image (with the holes of 1 and 2) is resampled at coordinates moved by
+   round(N(0, lateral_jitter_px)) px per pixel and axis, nearest neighbour (a measured point belongs
+   to a nearby pixel's surface; with 0.5 px, 32 % of the pixels take a neighbour's value per axis);
 4. axial noise N(0, sigma(z)), sigma(z) = sigma_base_m + sigma_quad_m * (z - sigma_z0_m)^2 / m^2
    (1.2 mm + 1.9 mm x (z - 0.4 m)^2: structured-light figures, ~1.2 mm at 0.5 m, ~1.9 mm at 1 m);
 5. quantisation to `quantisation_m` (1 mm, as a RealSense writes by default);
@@ -20,8 +21,8 @@ inf: no surface) into a measurement, float32 metres with NaN where the sensor gi
 7. no return beyond `max_range_m`.
 
 The randomness comes from one numpy Generator: the same seed gives the same measurement. noise="none"
-gives the clean depth (0 / inf -> NaN) and nothing else. Vectorised numpy and OpenCV: ~10-20 ms for
-640x512 on one core.
+gives the clean depth (0 / inf -> NaN) and nothing else. Vectorised numpy and OpenCV: ~20 ms for
+640x512 on one (shared) core.
 """
 from __future__ import annotations
 
@@ -150,7 +151,8 @@ def simulate_depth(depth, intrinsics: Intrinsics, rng=None, noise: str = "realse
                    model: DepthSensorModel = REALSENSE) -> np.ndarray:
     """(H, W) float32 metres, NaN = no return: what the sensor `model` measures of the rendered
     `depth` ((H, W) metres, 0 or inf = no surface) seen with `intrinsics`. rng: a numpy Generator
-    or a seed (the same one gives the same measurement). noise="none": the clean depth."""
+    or a seed (the same one gives the same measurement; None: a fresh one). noise="none": the clean
+    depth."""
     if noise not in NOISE_MODELS:
         raise InputError(f"depth noise must be one of {NOISE_MODELS}, got {noise!r}")
     z = _clean(depth)
