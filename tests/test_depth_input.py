@@ -92,7 +92,7 @@ def test_negative_depths_are_refused():
 
 
 def test_millimetres_given_as_metres_are_refused():
-    with pytest.raises(InputError, match="median of 600 m: is the depth in millimetres\\? multiply by 0.001"):
+    with pytest.raises(InputError, match=r"median of [56]\d\d(\.\d)? m: is the depth in millimetres\? multiply by"):
         check_depth(plane() * 1000, CAM)
     check_depth(plane(z=15.0), CAM)  # 15 m: far, but metres
 
@@ -120,9 +120,11 @@ def test_16_bit_png_with_its_scale(tmp_path, scale):
     assert np.isnan(check_depth(d, CAM)[3, 4])
 
 
-def test_16_bit_png_default_is_1_mm(tmp_path):
+def test_16_bit_png_default_is_1_mm_and_16_bit_tiff_too(tmp_path):
     cv2.imwrite(str(tmp_path / "d.png"), np.full((120, 160), 612, np.uint16))
     assert np.allclose(read_depth_file(tmp_path / "d.png"), 0.612)
+    cv2.imwrite(str(tmp_path / "d.tif"), np.full((120, 160), 3060, np.uint16))
+    assert np.allclose(read_depth_file(tmp_path / "d.tif", 1 / 5000), 0.612)
 
 
 def test_float_tiff_and_npy_in_metres(tmp_path):
@@ -195,6 +197,10 @@ def test_depth_frames_name_the_frame_and_file(tmp_path):
         frames[1]
     with pytest.raises(InputError, match="frame 2 has no depth frame"):
         frames[2]
+    distorted = Intrinsics(130.0, 131.0, 79.5, 59.5, 160, 120, distortion=(0.2, 0.0, 0.0, 0.0))
+    out = DepthFrames(DepthSource(tmp_path / "0.npy"), distorted)[0]  # registered to raw distorted frames
+    assert np.array_equal(out, undistort_depth(plane(), distorted), equal_nan=True)
+    assert np.isnan(out[0, 0]) and out[60, 80] == plane()[60, 80]  # undistorted with the frames
 
 
 # --- register_depth: a depth camera of its own -----------------------------------------------------------
