@@ -66,7 +66,10 @@ def check_depth(depth, intrinsics: Intrinsics, name: str = "depth", units_fix: s
     if n_neg:
         raise InputError(f"{name} has {n_neg} negative values (min {float(d[neg].min()):.4g}); depth is the "
                          "distance along the optical axis in metres, >= 0 (0 or NaN = no measurement)")
-    valid = d[~np.isnan(d)]
+    sample = d[::4, ::4]  # the median of every 16th pixel: the unit check costs 0.1 ms, not 2 ms a frame
+    valid = sample[~np.isnan(sample)]
+    if not valid.size:
+        valid = d[~np.isnan(d)]
     if valid.size:
         median = float(np.median(valid))
         if median > MAX_MEDIAN_DEPTH_M:
@@ -172,11 +175,12 @@ class DepthFrames:
     """Depth frame k as the tracker takes it, from a DepthSource: registered to the colour camera's
     undistorted image (register_depth) when a depth camera and T_color_depth are given, else taken as
     registered to the colour frames (undistorted with them when the colour camera has distortion);
-    checked (check_depth). An error names the frame and its file; units_fix is the advice for
-    millimetres given as metres."""
+    checked (check_depth). undistorted=False: for the raw frames instead (a tracker that undistorts
+    the depth with the frames: Tracker.prepare_depth). An error names the frame and its file;
+    units_fix is the advice for millimetres given as metres."""
 
     def __init__(self, source: DepthSource, color_intrinsics: Intrinsics, depth_intrinsics: Intrinsics | None = None,
-                 T_color_depth=None, units_fix: str = "multiply by 0.001"):
+                 T_color_depth=None, units_fix: str = "multiply by 0.001", undistorted: bool = True):
         from .geometry import check_pose
 
         if (depth_intrinsics is None) != (T_color_depth is None):
@@ -187,7 +191,7 @@ class DepthFrames:
                              f"{type(color_intrinsics).__name__}")
         self.source, self.color, self.depth_camera = source, color_intrinsics, depth_intrinsics
         self.T_color_depth = None if T_color_depth is None else check_pose(T_color_depth, "T_color_depth")
-        self.units_fix = units_fix
+        self.units_fix, self.undistorted = units_fix, undistorted
 
     def __len__(self) -> int:
         return len(self.source)
@@ -201,11 +205,11 @@ class DepthFrames:
             d = self.source[k]
             if self.depth_camera is not None:
                 d = check_depth(d, self.depth_camera, "the depth", self.units_fix, "check the depth camera's file")
-                return register_depth(d, self.depth_camera, self.color, self.T_color_depth)
+                return register_depth(d, self.depth_camera, self.color, self.T_color_depth, self.undistorted)
             d = check_depth(d, self.color, "the depth", self.units_fix, "depth registered to the colour image has "
                             "its size; a depth camera of its own needs its camera file and pose (--depth-camera, "
                             "--T-color-depth in rbot track)")
-            return undistort_depth(d, self.color) if self.color.has_distortion else d
+            return undistort_depth(d, self.color) if self.color.has_distortion and self.undistorted else d
         except InputError as e:
             raise InputError(f"depth frame {k} ({f}): {e}") from None
 
@@ -226,10 +230,12 @@ def _rays(intrinsics: Intrinsics) -> np.ndarray:
     return xy
 
 
-def register_depth(depth, depth_intrinsics: Intrinsics, color_intrinsics: Intrinsics, T_color_depth) -> np.ndarray:
+def register_depth(depth, depth_intrinsics: Intrinsics, color_intrinsics: Intrinsics, T_color_depth,
+                   undistorted: bool = True) -> np.ndarray:
     """The depth image of a depth camera (its own intrinsics, distortion allowed) -> the depth the colour
     camera's undistorted image (color_intrinsics.pinhole()) sees, float32 metres, NaN where the depth
-    camera saw nothing. T_color_depth (4x4, metres) maps depth-camera points into the colour camera.
+    camera saw nothing; undistorted=False: the depth of its raw (distorted) frames instead, as a sensor
+    registers it. T_color_depth (4x4, metres) maps depth-camera points into the colour camera.
     Each valid depth pixel is back-projected, moved, projected and spread over the colour pixels its
     footprint covers (the nearest point wins: a z-buffer, so the background does not show through);
     every depth is then moved onto the depth camera's surface where the colour ray meets it
@@ -241,7 +247,7 @@ def register_depth(depth, depth_intrinsics: Intrinsics, color_intrinsics: Intrin
         raise InputError("register_depth needs the depth and the colour camera as rbot.Intrinsics")
     d = check_depth(depth, depth_intrinsics, "depth of the depth camera")
     T = check_pose(T_color_depth, "T_color_depth")
-    color = color_intrinsics.pinhole()
+    color = color_intrinsics.pinhole() if undistorted else color_intrinsics
     out = np.full(color.width * color.height, np.inf, dtype=np.float32)
     flat = d.ravel()
     ok = ~np.isnan(flat)
@@ -251,8 +257,14 @@ def register_depth(depth, depth_intrinsics: Intrinsics, color_intrinsics: Intrin
     X, Y, z = ((T[k, 0] * x_d + T[k, 1] * y_d) + (T[k, 2] * z_d + T[k, 3]) for k in range(3))  # into the colour camera
     front = z > 1e-6
     X, Y, z, z_d = X[front], Y[front], z[front], z_d[front]
-    u = color.fx * X / z + color.cx
-    v = color.fy * Y / z + color.cy
+    if color.has_distortion:
+        import cv2
+
+        uv = cv2.projectPoints(np.stack([X, Y, z], axis=1), np.zeros(3), np.zeros(3), color.K,
+                               np.asarray(color.distortion, np.float64))[0].reshape(-1, 2)
+        u, v = uv[:, 0], uv[:, 1]
+    else:
+        u, v = color.fx * X / z + color.cx, color.fy * Y / z + color.cy
     # half the footprint of a depth pixel in the colour image (the ratios of focal lengths and of depths)
     hu = 0.5 * (color.fx / depth_intrinsics.fx) * (z_d / z) + 0.02
     hv = 0.5 * (color.fy / depth_intrinsics.fy) * (z_d / z) + 0.02
@@ -280,8 +292,8 @@ EDGE_STEP_M, EDGE_STEP_FRACTION, EDGE_SLOPE = 0.01, 0.02, 5.67
 
 @lru_cache(maxsize=4)
 def _color_rays(color: Intrinsics):
-    v, u = np.mgrid[0:color.height, 0:color.width].astype(np.float64)
-    return (u - color.cx) / color.fx, (v - color.cy) / color.fy
+    xy = _rays(color).reshape(color.height, color.width, 2)
+    return xy[..., 0], xy[..., 1]
 
 
 def _onto_the_surface(z, d, depth_intrinsics: Intrinsics, color: Intrinsics, T, iterations: int = 3) -> np.ndarray:

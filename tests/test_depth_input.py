@@ -201,6 +201,8 @@ def test_depth_frames_name_the_frame_and_file(tmp_path):
     out = DepthFrames(DepthSource(tmp_path / "0.npy"), distorted)[0]  # registered to raw distorted frames
     assert np.array_equal(out, undistort_depth(plane(), distorted), equal_nan=True)
     assert np.isnan(out[0, 0]) and out[60, 80] == plane()[60, 80]  # undistorted with the frames
+    raw = DepthFrames(DepthSource(tmp_path / "0.npy"), distorted, undistorted=False)[0]  # for a tracker that does
+    assert np.array_equal(raw, plane())
 
 
 # --- register_depth: a depth camera of its own -----------------------------------------------------------
@@ -235,16 +237,20 @@ def T_color_depth():
     return T
 
 
-def assert_registered_like_the_colour_camera_sees(reg, truth, T, depth_cam=DEPTH):
+def assert_registered_like_the_colour_camera_sees(reg, truth, T, depth_cam=DEPTH, pinhole=True):
     """Away from depth edges (> 1 px): within 1 mm of the truth and present wherever the depth camera
-    sees the point; at edges: a depth of the 3 x 3 neighbourhood (within a pixel)."""
+    sees the point; at edges: a depth of the 3 x 3 neighbourhood (within a pixel). pinhole=False (the
+    raw frames of a distorted colour camera): < 1 mm on 99.5 % of the pixels off the edges, 95 % present."""
     from scipy import ndimage
 
     lo, hi = ndimage.minimum_filter(truth, 3), ndimage.maximum_filter(truth, 3)
     band = ndimage.binary_dilation(hi - lo > 0.01)
     ok = ~np.isnan(reg)
-    assert np.abs(reg - truth)[ok & ~band].max() < 1e-3
     assert ((reg >= lo - 1e-3) & (reg <= hi + 1e-3))[ok & band].all()
+    if not pinhole:
+        assert ok.mean() > 0.95 and (np.abs(reg - truth)[ok & ~band] < 1e-3).mean() > 0.995
+        return
+    assert np.abs(reg - truth)[ok & ~band].max() < 1e-3
     # seen by the depth camera: the colour pixel's point projects into it and is not hidden there
     v, u = np.mgrid[0:truth.shape[0], 0:truth.shape[1]]
     P = COLOR.unproject(np.stack([u, v], -1).reshape(-1, 2), truth.ravel())
@@ -283,6 +289,20 @@ def test_register_depth_of_a_lower_resolution_distorted_depth_camera():
     ok = ~np.isnan(reg)
     assert ok.mean() > 0.95 and ((reg >= lo - 1e-3) & (reg <= hi + 1e-3))[ok].all()  # within a depth pixel
     assert (np.abs(reg - truth)[ok & ~band] < 1e-3).mean() > 0.995  # < 1 mm off the edges (and its own edges)
+
+
+def test_register_depth_into_the_raw_frames_of_a_distorted_colour_camera():
+    T = T_color_depth()
+    cam = Intrinsics(330.0, 331.0, 161.2, 119.7, 320, 240, distortion=(-0.1, 0.03, 0.0, 0.0))
+    v, u = np.mgrid[0:cam.height, 0:cam.width].astype(np.float64)
+    rays = cv2.undistortPoints(np.stack([u, v], -1).reshape(-1, 1, 2), cam.K,
+                               np.array(cam.distortion)).reshape(cam.height, cam.width, 2)
+    truth = raycast(cam, np.eye(4), rays)  # what the raw frames see
+    reg = register_depth(raycast(DEPTH, T), DEPTH, cam, T, undistorted=False)
+    assert_registered_like_the_colour_camera_sees(reg, truth, T, pinhole=False)
+    assert np.allclose(register_depth(raycast(DEPTH, T), DEPTH, cam, T), register_depth(raycast(DEPTH, T), DEPTH,
+                                                                                          cam.pinhole(), T),
+                       equal_nan=True)  # by default: the undistorted frames'
 
 
 def test_register_depth_identity_and_empty_and_bad_arguments():

@@ -234,7 +234,7 @@ def _depth_frames(args, cam, n_frames: int, exact: bool):
     depths = DepthFrames(source, cam, read_camera_file(args.depth_camera) if args.depth_camera else None,
                          read_transform_file(args.T_color_depth, args.pose_unit) if args.T_color_depth else None,
                          units_fix="give --depth-scale METRES_PER_UNIT for 16-bit images (0.001 for millimetres); "
-                                   "float files hold metres")
+                                   "float files hold metres", undistorted=False)  # Tracker.prepare_depth undistorts
     depths[0]  # read and checked now
     return depths
 
