@@ -8,7 +8,7 @@ import json
 import cv2
 import numpy as np
 import pytest
-from conftest import MESHES
+from conftest import MESHES, requires_render
 
 from rbot import Intrinsics
 from rbot.cli import main
@@ -487,3 +487,48 @@ def test_track_pairs_frame_k_with_depth_frame_k(run_dir, capsys, monkeypatch):
     assert main(track_args(d, "--depth", str(d / "depth"), "--depth-camera", str(d / "dcam.json"),
                            "--T-color-depth", str(d / "T.json"))) == 0
     assert len(seen) == 2 and 0.5 < np.nanmean(seen[1]) < 0.9 and depth_coverage(seen[1]) > 0.8
+
+
+@requires_render
+def test_track_with_a_depth_camera_of_its_own_as_with_depth_registered_beforehand(tmp_path):
+    """A rendered sequence; its depth as the colour camera sees it (.npy metres) and as a depth camera of
+    other intrinsics 2.5 cm to the side sees it (16-bit PNG, 0.1 mm): `rbot track --depth` with the
+    first, and with the second plus --depth-camera / --T-color-depth, track as well (within 5 mm and
+    3 deg of the truth on every frame, the same mean errors to 1 mm and 0.5 deg)."""
+    from rbot import Body
+    from rbot.bench.metrics import pose_errors
+    from rbot.bench.render import Renderer
+    from rbot.bench.sequence import MovingBackground, random_trajectory
+    from rbot.geometry import invert
+
+    cam = Intrinsics(325.0, 323.6, 161.9, 128.4, 320, 256)
+    dcam = Intrinsics(290.0, 291.0, 148.0, 121.0, 300, 240)
+    T_cd = T_color_depth()
+    body = Body.from_file(MESHES / "drill.obj", 1.0)
+    poses = random_trajectory(10, seed=5, diameter=body.diameter, intrinsics=cam)
+    rc, rd, bg = Renderer(cam, [body]), Renderer(dcam, [body]), MovingBackground(cam, 10, seed=5)
+    for sub in ("frames", "registered", "dcam"):
+        (tmp_path / sub).mkdir()
+    for i, T in enumerate(poses):
+        out = rc.render([T], background=bg.frame(i), masks=False)
+        cv2.imwrite(str(tmp_path / "frames" / f"{i:03d}.png"), out.rgb[..., ::-1])
+        np.save(tmp_path / "registered" / f"{i:03d}.npy", out.depth)
+        d = rd.render([invert(T_cd) @ T], masks=False).depth
+        cv2.imwrite(str(tmp_path / "dcam" / f"{i:03d}.png"), np.round(d / 0.0001).astype(np.uint16))
+    write_camera_file(tmp_path / "cam.json", cam)
+    write_camera_file(tmp_path / "dcam.json", dcam)
+    write_pose_file(tmp_path / "init.json", poses[0])
+    (tmp_path / "T.json").write_text(json.dumps({"T_color_depth": T_cd.tolist()}))
+    base = ["track", str(tmp_path / "frames"), "--mesh", str(MESHES / "drill.obj"), "--camera",
+            str(tmp_path / "cam.json"), "--init-pose", str(tmp_path / "init.json"), "--n-divides", "3", "--quiet"]
+    assert main(base + ["--out", str(tmp_path / "a"), "--depth", str(tmp_path / "registered")]) == 0
+    assert main(base + ["--out", str(tmp_path / "b"), "--depth", str(tmp_path / "dcam"), "--depth-scale", "0.0001",
+                        "--depth-camera", str(tmp_path / "dcam.json"),
+                        "--T-color-depth", str(tmp_path / "T.json")]) == 0
+    a, b = ([np.array(json.loads(line)["T_camera_body"])
+             for line in (tmp_path / s / "poses.jsonl").read_text().splitlines()] for s in ("a", "b"))
+    assert len(a) == len(b) == 10
+    ea = np.array([pose_errors(Ta, T) for Ta, T in zip(a, poses)])
+    eb = np.array([pose_errors(Tb, T) for Tb, T in zip(b, poses)])
+    assert (eb[:, 0] < 0.005).all() and (eb[:, 1] < 3).all() and (ea[:, 0] < 0.005).all() and (ea[:, 1] < 3).all()
+    assert eb[:, 0].mean() < ea[:, 0].mean() + 0.001 and eb[:, 1].mean() < ea[:, 1].mean() + 0.5  # as good
