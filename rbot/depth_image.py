@@ -1,5 +1,7 @@
 """Depth images as the tracker takes them: (H, W) float32 metres, NaN = no measurement, registered
-to the colour camera (the pinhole camera of the undistorted frames).
+to the colour camera: to its undistorted frames (the pinhole camera the tracker works in) by
+default, or to its raw frames as a sensor registers them (undistorted=False, for a tracker that
+undistorts the depth with the frames).
 
 `check_depth` validates a user's array; `read_depth_file` and `DepthSource` read 16-bit PNG/TIFF in
 sensor units (with metres per unit: 0.001 for RealSense's 1 mm, 1/5000 for TUM RGB-D, BOP's
@@ -90,7 +92,11 @@ def _metres_per_unit(metres_per_unit) -> float | None:
     if metres_per_unit is None:
         return None
     ok = isinstance(metres_per_unit, (int, float, np.integer, np.floating)) and not isinstance(metres_per_unit, bool)
-    if not ok or not np.isfinite(metres_per_unit) or metres_per_unit <= 0:
+    try:
+        ok = ok and bool(np.isfinite(float(metres_per_unit)))
+    except OverflowError:  # an int beyond the floats
+        ok = False
+    if not ok or metres_per_unit <= 0:
         raise InputError(f"metres_per_unit must be a positive number (0.001 for millimetres), got {metres_per_unit!r}")
     return float(metres_per_unit)
 
@@ -115,11 +121,14 @@ def read_depth_file(path, metres_per_unit: float | None = None) -> np.ndarray:
         if path.suffix.lower() == ".npy":
             d = np.load(path, allow_pickle=False)
         else:
-            d = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+            data = np.fromfile(path, dtype=np.uint8)
+            d = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     except OSError as exc:
         raise InputError(f"cannot read depth file {path}: {exc.strerror or exc}") from None
-    except ValueError as exc:
+    except (ValueError, EOFError) as exc:  # np.load of a file that is no (or an empty) .npy array
         raise InputError(f"cannot read depth file {path}: not a numpy .npy array ({str(exc)[:80]})") from None
+    except cv2.error:
+        d = None
     if d is None or not isinstance(d, np.ndarray):
         raise InputError(f"cannot read depth file {path} (damaged, or not a PNG/TIFF image)")
     if d.ndim == 3 and d.shape[2] == 1:

@@ -162,6 +162,12 @@ def test_missing_damaged_and_other_files_are_named(tmp_path):
     (tmp_path / "bad.npy").write_bytes(b"garbage")
     with pytest.raises(InputError, match="cannot read depth file .*bad.npy"):
         read_depth_file(tmp_path / "bad.npy")
+    for name in ("empty.png", "empty.npy", "empty.tiff"):  # OpenCV's and numpy's own errors before
+        (tmp_path / name).write_bytes(b"")
+        with pytest.raises(InputError, match=f"cannot read depth file .*{name}"):
+            read_depth_file(tmp_path / name)
+    with pytest.raises(InputError, match="metres_per_unit must be a positive number"):
+        read_depth_file(tmp_path / "nothing.png", 10**400)
     (tmp_path / "d.jpg").write_bytes(b"x")
     with pytest.raises(InputError, match="d.jpg: expected .png, .tif, .tiff, .npy"):
         read_depth_file(tmp_path / "d.jpg")
