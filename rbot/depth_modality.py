@@ -6,7 +6,10 @@ around each projection, in a window of `depth.radius(i)` metres sampled on an 11
 measured 3-D point nearest to the model point is its correspondence P (none when it lies farther
 than the radius, or the window holds no measurement). A point whose measured depth at its
 projection lies `depth.occlusion_m` in front of it is occluded and left out (occluders nobody
-modelled: a hand, another object).
+modelled: a hand, another object); so is a region line whose contour point the depth image shows
+covered by something `depth.occlusion_m` in front of the whole body (its bounding sphere at the
+current pose: a line is never dropped for a nearer part of the body itself, which a pose a few
+degrees off would otherwise do to exactly the lines that correct it).
 
 The residual is point to plane along the model normal, e = n_c . (P - X_c), with standard
 deviation sigma = depth.standard_deviation(i) * z^2 (z in metres: the sensor's noise law). With the
@@ -18,7 +21,8 @@ g = -sum w e J (its gradient), w = 1 / sigma^2; the tracker adds them to the reg
 damped Newton step. tests/test_depth_modality.py checks both against finite differences.
 
 Depth images are (H, W) float32 metres in the colour camera's pinhole model, NaN where there is
-no measurement (rbot.depth_image.check_depth makes them).
+no measurement (rbot.depth_image.check_depth makes them). The statements below are the numpy
+reference; with compiled=True the same arithmetic runs in rbot._depth_kernels (the tests compare them).
 """
 from __future__ import annotations
 
@@ -29,7 +33,6 @@ import numpy as np
 WINDOW_HALF = 5  # the search window is sampled on (2 * WINDOW_HALF + 1)^2 pixels
 _OFFSETS = np.stack(np.meshgrid(np.arange(-WINDOW_HALF, WINDOW_HALF + 1),
                                 np.arange(-WINDOW_HALF, WINDOW_HALF + 1)), -1).reshape(-1, 2).astype(np.float64)
-_NEIGHBOURS = np.array([(du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1)], dtype=np.int64)
 MIN_POINTS = 10  # fewer depth correspondences (or scored points) than this: the modality says nothing
 
 
@@ -71,23 +74,36 @@ def _sample(depth, u, v):
 
 
 def _occluded(depth, u, v, z, occlusion_m: float) -> np.ndarray:
-    """(M,) True where the nearest measurement of the 3 x 3 pixels at (u, v) lies occlusion_m in
-    front of the model depth z."""
-    d, _, _ = _sample(depth, u[:, None] + _NEIGHBOURS[:, 0], v[:, None] + _NEIGHBOURS[:, 1])
+    """(M,) True where the measurement at the pixel of (u, v) lies occlusion_m in front of the model
+    depth z. The pixel itself, not a neighbourhood: beside a contour or an edge of the body the
+    nearer parts of the body itself are not occluders (a 3 x 3 minimum dropped the L-bracket's
+    contour lines where one arm stands in front of the other)."""
+    d, _, _ = _sample(depth, u, v)
     with np.errstate(invalid="ignore"):
-        nearest = np.nanmin(np.where(np.isfinite(d), d, np.inf), axis=1)
-    return nearest < z - occlusion_m
+        return np.isfinite(d) & (d < z - occlusion_m)
 
 
 class DepthModality:
     """templates: rbot.Templates with surface points; intrinsics: the pinhole camera the depth
-    image is registered to; config: the TrackerConfig (its `depth` section)."""
+    image is registered to; config: the TrackerConfig (its `depth` section); compiled: run the
+    stages in rbot._depth_kernels (numba) instead of numpy."""
 
-    def __init__(self, templates, intrinsics, config):
+    def __init__(self, templates, intrinsics, config, compiled: bool = False):
         self.templates = templates
         self.intrinsics = intrinsics
         self.config = config
         self.n_points = min(config.depth.n_points, templates.surface_points.shape[1])
+        self.kernels = None
+        if compiled:
+            from . import _depth_kernels  # numba: imported by a compiled tracker, not by `import rbot`
+
+            self.kernels = _depth_kernels
+
+    def _model(self, T):
+        """The closest view's first n_points surface points and normals (body frame, float64)."""
+        view = self.templates.closest_view(T)
+        return (self.templates.surface_points64[view, :self.n_points],
+                self.templates.surface_normals64[view, :self.n_points])
 
     @property
     def available(self) -> bool:
@@ -98,6 +114,15 @@ class DepthModality:
         """The measured point of every visible model point at pose T in iteration i, or None when
         fewer than MIN_POINTS were found."""
         cfg, cam = self.config.depth, self.intrinsics
+        if self.kernels is not None:
+            Xb, Nb = self._model(T)
+            P, w = np.empty((len(Xb), 3)), np.empty(len(Xb))
+            idx = self.kernels.correspondences(depth, Xb, Nb, np.ascontiguousarray(T[:3, :3]),
+                                               np.ascontiguousarray(T[:3, 3]), cam.fx, cam.fy, cam.cx, cam.cy,
+                                               cfg.radius(i), cfg.standard_deviation(i), cfg.occlusion_m, P, w)
+            if len(idx) < MIN_POINTS:
+                return None
+            return DepthPoints(Xb[idx], Nb[idx], P[:len(idx)], w[:len(idx)])
         Xb, Nb, Xc, _ = _visible_points(self.templates, T, self.n_points)
         if len(Xb) < MIN_POINTS:
             return None
@@ -121,6 +146,9 @@ class DepthModality:
 
     def system(self, points: DepthPoints, T):
         """(A (6, 6), g (6,)) of the depth residuals at pose T (see the module docstring)."""
+        if self.kernels is not None:
+            return self.kernels.system(points.body_points, points.body_normals, points.measured, points.weight,
+                                       np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
         R, t = T[:3, :3], T[:3, 3]
         Xc = points.body_points @ R.T + t
         Nc = points.body_normals @ R.T
@@ -141,6 +169,12 @@ class DepthModality:
         depth lies within depth.score_tolerance_m of the model at pose T; None when fewer than
         MIN_POINTS were measured (no depth to judge by)."""
         cfg, cam = self.config.depth, self.intrinsics
+        if self.kernels is not None:
+            Xb, Nb = self._model(T)
+            explained, measured, n_visible = self.kernels.score(
+                depth, Xb, Nb, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), cam.fx, cam.fy,
+                cam.cx, cam.cy, cfg.occlusion_m, cfg.score_tolerance_m)
+            return None if n_visible < MIN_POINTS or measured < MIN_POINTS else explained / measured
         _, _, Xc, _ = _visible_points(self.templates, T, self.n_points)
         if len(Xc) < MIN_POINTS:
             return None
@@ -152,12 +186,29 @@ class DepthModality:
             return None
         return float(np.mean(np.abs(d[measured] - z[measured]) <= cfg.score_tolerance_m))
 
-    def line_filter(self, depth):
-        """occlusion(center (M, 2), Xc (M, 3)) -> keep mask for the region lines: False where the
-        depth image shows something occlusion_m in front of the line's contour point."""
-        occ = self.config.depth.occlusion_m
+    def line_filter(self, depth) -> "DepthOcclusion":
+        """The region lines' occlusion test for this frame's depth image (DepthOcclusion)."""
+        return DepthOcclusion(depth, self.config.depth.occlusion_m, 0.5 * self.templates.diameter, self.kernels)
 
-        def keep(center, Xc):
-            return ~_occluded(depth, center[:, 0], center[:, 1], Xc[:, 2], occ)
 
-        return keep
+class DepthOcclusion:
+    """occlusion(center (M, 2), Xc (M, 3)) -> keep mask for the region lines: False where the depth
+    image shows something occlusion_m in front of the body's nearest possible depth at the pose
+    set by at(T) (the origin's depth minus the bounding radius). The compiled backend tests the
+    template points of a view in one call instead (kernels.points_in_view)."""
+
+    def __init__(self, depth, occlusion_m: float, radius: float, kernels=None):
+        self.depth, self.occlusion_m, self.radius, self.kernels = depth, occlusion_m, radius, kernels
+        self.z_front = np.inf
+
+    def at(self, T) -> "DepthOcclusion":
+        """The test for the body at pose T."""
+        self.z_front = float(T[2, 3]) - self.radius
+        return self
+
+    def __call__(self, center, Xc):
+        z = np.full(len(center), self.z_front)
+        if self.kernels is not None:
+            return self.kernels.lines_in_view(self.depth, np.ascontiguousarray(center, dtype=np.float64), z,
+                                              self.occlusion_m)
+        return ~_occluded(self.depth, center[:, 0], center[:, 1], z, self.occlusion_m)

@@ -21,6 +21,11 @@ from .recovery import look_again
 from .tracker import Tracker, TrackResult, remember
 
 
+def _check_count(v, name: str, most: int, what: str) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= most:
+        raise InputError(f"{name} must be an integer in 1..{most} ({what}), got {v!r}")
+
+
 class MultiTracker:
     """Tracks several bodies in the same frames. Each body keeps its own colour model; a line of
     one body is dropped when its centre (or a point occlusion_dilation_px away, 5-point cross)
@@ -40,12 +45,8 @@ class MultiTracker:
         if len(configs) != len(bodies):
             raise InputError(f"MultiTracker got {len(configs)} configs for {len(bodies)} bodies: pass one "
                              "TrackerConfig for all, or a list with one per body")
-        if (isinstance(depth_cell_px, bool) or not isinstance(depth_cell_px, (int, np.integer))
-                or not 1 <= depth_cell_px <= 32):
-            raise InputError("depth_cell_px must be an integer in 1..32 (pixels per depth-image cell), "
-                             f"got {depth_cell_px!r}")
-        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= 64:
-            raise InputError(f"threads must be an integer in 1..64 (bodies tracked at once), got {threads!r}")
+        _check_count(depth_cell_px, "depth_cell_px", 32, "pixels per depth-image cell")
+        _check_count(threads, "threads", 64, "bodies tracked at once")
         self.threads = int(threads)
         self._pool = None  # a ThreadPoolExecutor, made on the first frame that needs it
         self.bodies = list(bodies)
@@ -164,17 +165,18 @@ class MultiTracker:
         TrackerConfig.correction_frames it re-tracks that body alone over the kept frames)."""
         return self._body(body).correct(T_camera_body, frame_index, force)
 
-    def refine(self, frame, poses) -> list:
+    def refine(self, frame, poses, depth=None) -> list:
         """track() on the frame of the last reset()/track(): no prediction, not taken for motion."""
-        return self.track(frame, poses, _refine=True)
+        return self.track(frame, poses, depth, _refine=True)
 
-    def track(self, frame, poses, _refine: bool = False) -> list:
-        """Refine every body's pose; `poses` is a list of 4x4 T_camera_body, one per body."""
+    def track(self, frame, poses, depth=None, _refine: bool = False) -> list:
+        """Refine every body's pose (`poses`: a 4x4 T_camera_body per body) on frame and depth (as Tracker.track)."""
         if not isinstance(poses, (list, tuple)) or len(poses) != self.n_bodies:
             raise InputError(f"expected a list of {self.n_bodies} poses, got {type(poses).__name__}"
                              + (f" of length {len(poses)}" if hasattr(poses, "__len__") else ""))
         frame = self.trackers[0].prepare_frame(frame)
         T0 = [check_pose(T, f"poses[{k}]") for k, T in enumerate(poses)]
+        prepared = next((d for d in (tr.prepare_depth(depth) for tr in self.trackers) if d is not None), None)
         start = [tr.motion.predict(T) if tr.config.motion.prediction and not _refine else T
                  for tr, T in zip(self.trackers, T0)]
         results = [None] * self.n_bodies
@@ -190,6 +192,7 @@ class MultiTracker:
         def one_body(k):  # touches body k's tracker only: bodies can run on threads of their own
             tr = self.trackers[k]
             tr.occlusion = maps[k]
+            tr._depth = prepared if tr.config.depth.enabled and tr.depth.available else None
             method = tr.method.for_frame(T0[k], start[k])
             results[k], T_final = tr.iterate_and_evaluate(frame, T0[k], start[k], method)
             if start[k] is not T0[k]:  # as Tracker does
@@ -220,4 +223,5 @@ class MultiTracker:
         finally:
             for tr in self.trackers:
                 tr.occlusion = None
+                tr._depth = None
         return [remember(tr, r, _refine, frame) for tr, r in zip(self.trackers, results)]  # recovery: single-body only

@@ -154,7 +154,7 @@ class Tracker:
         self.intrinsics = intrinsics
         self.config = config
         self.method = Method(templates, intrinsics, config)
-        self.depth = DepthModality(templates, intrinsics, config)
+        self.depth = DepthModality(templates, intrinsics, config, compiled=self.backend.name == "numba")
         self._depth = None  # the current frame's depth image (prepare_depth), during track()
         self.histograms = ColorHistograms(config.histograms.n_bins)
         self.motion = ConstantVelocity(config.motion.gain)

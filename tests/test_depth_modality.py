@@ -30,12 +30,31 @@ def _points(rng, on_planes: bool):
     return DepthPoints(Xb, Nb, Xc + off, rng.uniform(1e3, 1e4, 50)), T
 
 
+def _numpy_modality(compiled=False):
+    """A DepthModality for system() alone (which needs no templates)."""
+    mod = DepthModality.__new__(DepthModality)
+    mod.kernels = None
+    if compiled:
+        from rbot import _depth_kernels
+
+        mod.kernels = _depth_kernels
+    return mod
+
+
+def test_the_compiled_system_is_the_numpy_one(rng):
+    """The kernels sum the same terms in another order: A and g agree to ~1e-15 relative; 1e-12."""
+    points, T = _points(rng, on_planes=False)
+    A, g = _numpy_modality().system(points, T)
+    A2, g2 = _numpy_modality(compiled=True).system(points, T)
+    assert np.abs(A - A2).max() < 1e-12 * np.abs(A).max() and np.abs(g - g2).max() < 1e-12 * np.abs(g).max()
+
+
 def test_the_gradient_is_the_derivative_of_the_negative_log_likelihood(rng):
     """g = -d/dtheta of 1/2 sum w e^2 under the optimizer's update (rotation and translation in the
     body frame), central differences at h = 1e-6: the difference's error is O(h^2) ~ 1e-12 of the
     curvature plus the rounding of the sum (~1e-16 / h relative), far below 1e-6."""
     points, T = _points(rng, on_planes=False)
-    mod = DepthModality.__new__(DepthModality)
+    mod = _numpy_modality()
     _, g = mod.system(points, T)
     h = 1e-6
     fd = np.array([(mod.negative_log_likelihood(points, apply_update(T, h * e))
@@ -48,7 +67,7 @@ def test_the_hessian_is_exact_where_the_residuals_vanish(rng):
     derivative of the negative log-likelihood (the dropped term is sum w e d2e), here by central
     differences of the gradient at h = 1e-5 (error O(h^2) of the third derivative: ~1e-8 relative)."""
     points, T = _points(rng, on_planes=True)
-    mod = DepthModality.__new__(DepthModality)
+    mod = _numpy_modality()
     A, _ = mod.system(points, T)
     h = 1e-5
 

@@ -104,6 +104,7 @@ class Backend:
         n_steps = 0
         for i in iterations:
             t0 = timers.tic() if timers else 0.0
+            in_depth.at(T)
             lines = self.lines(method, histograms, frame, T, cfg.lines.scale(i), None, lines_occlusion)
             points = depth_modality.correspondences(depth, T, i)
             if timers:

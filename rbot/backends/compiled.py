@@ -5,6 +5,7 @@ import numpy as np
 
 from .. import _kernels
 from ..correspondence import Lines
+from ..depth_modality import DepthOcclusion
 from ..occlusion import OcclusionMap
 from .base import Backend
 from .numpy_ref import valid_projection
@@ -30,10 +31,17 @@ class CompiledBackend(Backend):
         return self._true
 
     def lines(self, method, histograms, frame, T, scale, view=None, occlusion=None):
-        if occlusion is None:
+        fast_depth = isinstance(occlusion, DepthOcclusion) and occlusion.kernels is not None
+        if occlusion is None or fast_depth:
             if view is None:
                 view = _kernels.closest_view(method.templates.orientations, T[:3, :3], T[:3, 3])
             keep = self._all_true(method.config.lines.n_lines)
+            if fast_depth:
+                cam = method.intrinsics
+                keep = occlusion.kernels.points_in_view(
+                    occlusion.depth, method.templates.centers64[view, :method.config.lines.n_lines],
+                    np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), cam.fx, cam.fy, cam.cx, cam.cy,
+                    occlusion.occlusion_m, float(T[2, 3]) - occlusion.radius)
         else:
             proj, keep = valid_projection(method, T, scale, view, occlusion)
             view = proj.view

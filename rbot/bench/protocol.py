@@ -77,6 +77,16 @@ class RunResult:
         return d
 
 
+def _takes_depth(tracker) -> bool:
+    """Whether tracker.track accepts a `depth` keyword (rbot's trackers do; StaticTracker does not)."""
+    import inspect
+
+    try:
+        return "depth" in inspect.signature(tracker.track).parameters
+    except (TypeError, ValueError):
+        return False
+
+
 def run_sequence(tracker, dataset, obj: str, variant: str, frame_step: int = 1,
                  vertices: np.ndarray | None = None, diameter: float | None = None, progress=None,
                  resets: bool = True, max_frames: int | None = None, scorer=None) -> RunResult:
@@ -85,7 +95,9 @@ def run_sequence(tracker, dataset, obj: str, variant: str, frame_step: int = 1,
     resets=False is the user's protocol: no ground-truth resets after frame 0; `resets` in the
     result then counts losses (a success followed by a failure) and `recoveries` the reverse.
     scorer (rbot.bench.metrics.Scorer) adds ADD / ADD-S, the symmetry-aware success and the
-    silhouette IoU per frame; the resets always follow the RBOT rule."""
+    silhouette IoU per frame; the resets always follow the RBOT rule. When the sequence has depth
+    images (dataset.has_depth) and the tracker's track() takes `depth`, every frame's depth is
+    given too (the tracker decides whether it uses it: TrackerConfig.depth.enabled)."""
     modeled = variant == MODELED
     img_variant = "d_occlusion" if modeled else variant
     gt = dataset.poses_of(obj, img_variant)
@@ -108,16 +120,18 @@ def run_sequence(tracker, dataset, obj: str, variant: str, frame_step: int = 1,
     cam = dataset.camera_of(obj, img_variant) if scorer is not None else None
     n_resets = 0
     recoveries = 0
+    with_depth = dataset.has_depth(obj, img_variant) and _takes_depth(tracker)
     for i in idx[1:]:
         frame = dataset.frame(obj, img_variant, i)
+        kw = {"depth": dataset.depth(obj, img_variant, i)} if with_depth else {}
         t0 = time.perf_counter()
         if modeled:
-            res = tracker.track(frame, poses)
+            res = tracker.track(frame, poses, **kw)
             poses = [_pose_of(r) for r in res]
             pose = poses[0]
             res = res[0]
         else:
-            res = tracker.track(frame, pose)
+            res = tracker.track(frame, pose, **kw)
             pose = _pose_of(res)
         ms.append((time.perf_counter() - t0) * 1000.0)
         est.append(pose.copy())

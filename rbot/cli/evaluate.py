@@ -94,6 +94,9 @@ def add_parser(sub):
                         "--set confidence.normalised=true (repeatable; docs/parameters.md)")
     p.add_argument("--strips", action="store_true",
                    help="also write an overlay strip (8 frames with the estimated contour) per run")
+    p.add_argument("--modalities", default="region,depth", choices=["region", "region,depth"],
+                   help="what the tracker reads: the colour image alone, or with the depth images where the "
+                        "dataset has them (BOP depth/; default region,depth)")
     p.add_argument("--no-resets", action="store_true",
                    help="the user's protocol: no ground-truth resets after frame 0 (counts losses and recoveries)")
     p.add_argument("--symmetry", action="append", default=[], metavar="OBJECT=AXIS[@X,Y,Z][:N]",
@@ -241,6 +244,8 @@ def run(args) -> int:
         overrides["motion.prediction"] = True
     if args.recovery:
         overrides["recovery.enabled"] = True
+    if args.modalities == "region" and args.preset != "static":
+        overrides["depth.enabled"] = False
     overrides.update(parse_settings(args.set))
     if overrides and args.preset == "static":
         raise InputError("--prediction / --recovery need a real tracker preset, not 'static'")

@@ -1,0 +1,166 @@
+"""Compiled kernels of the depth modality: the same arithmetic as the numpy statement in
+rbot.depth_modality (tests/test_depth_modality.py checks they agree), one call per stage."""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+HALF = 5  # rbot.depth_modality.WINDOW_HALF
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _at(depth, u, v):
+    """The measured depth at the rounded pixel (u, v); NaN outside the image."""
+    H, W = depth.shape
+    iu = np.int64(np.floor(u + 0.5))
+    iv = np.int64(np.floor(v + 0.5))
+    if iu < 0 or iu >= W or iv < 0 or iv >= H:
+        return np.nan, iu, iv
+    return depth[iv, iu], iu, iv
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def occluded(depth, u, v, z, occlusion_m):
+    """Whether the measurement at the pixel of (u, v) lies occlusion_m in front of z."""
+    d, _, _ = _at(depth, u, v)
+    return np.isfinite(d) and d < z - occlusion_m
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def visible(Xb, Nb, R, t, out_c, out_nc):
+    """Camera-frame points and normals (out_c, out_nc) of the model points that face the camera;
+    returns their indices into Xb."""
+    idx = np.empty(Xb.shape[0], np.int64)
+    m = 0
+    for q in range(Xb.shape[0]):
+        x = R[0, 0] * Xb[q, 0] + R[0, 1] * Xb[q, 1] + R[0, 2] * Xb[q, 2] + t[0]
+        y = R[1, 0] * Xb[q, 0] + R[1, 1] * Xb[q, 1] + R[1, 2] * Xb[q, 2] + t[1]
+        z = R[2, 0] * Xb[q, 0] + R[2, 1] * Xb[q, 1] + R[2, 2] * Xb[q, 2] + t[2]
+        nx = R[0, 0] * Nb[q, 0] + R[0, 1] * Nb[q, 1] + R[0, 2] * Nb[q, 2]
+        ny = R[1, 0] * Nb[q, 0] + R[1, 1] * Nb[q, 1] + R[1, 2] * Nb[q, 2]
+        nz = R[2, 0] * Nb[q, 0] + R[2, 1] * Nb[q, 1] + R[2, 2] * Nb[q, 2]
+        if nx * x + ny * y + nz * z < 0 and z > 1e-3:
+            out_c[m, 0], out_c[m, 1], out_c[m, 2] = x, y, z
+            out_nc[m, 0], out_nc[m, 1], out_nc[m, 2] = nx, ny, nz
+            idx[m] = q
+            m += 1
+    return idx[:m]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def correspondences(depth, Xb, Nb, R, t, fx, fy, cx, cy, radius, sd, occlusion_m, out_measured, out_weight):
+    """The measured point (out_measured, camera frame) and weight 1 / sigma^2 of every visible,
+    unoccluded model point with a measurement within `radius` of it; returns the indices of those
+    model points into Xb (rbot.depth_modality.DepthModality.correspondences)."""
+    Xc = np.empty((Xb.shape[0], 3))
+    Nc = np.empty((Xb.shape[0], 3))
+    vis = visible(Xb, Nb, R, t, Xc, Nc)
+    keep = np.empty(len(vis), np.int64)
+    m = 0
+    r2 = radius * radius
+    for j in range(len(vis)):
+        x, y, z = Xc[j, 0], Xc[j, 1], Xc[j, 2]
+        u = fx * x / z + cx
+        v = fy * y / z + cy
+        if occluded(depth, u, v, z, occlusion_m):
+            continue
+        step = max(fx * radius / (z * HALF), 1.0)
+        best = np.inf
+        bx, by, bz = 0.0, 0.0, 0.0
+        for ov in range(-HALF, HALF + 1):
+            for ou in range(-HALF, HALF + 1):
+                d, iu, iv = _at(depth, u + step * ou, v + step * ov)
+                if not np.isfinite(d):
+                    continue
+                px = (iu - cx) / fx * d
+                py = (iv - cy) / fy * d
+                dist2 = (px - x) ** 2 + (py - y) ** 2 + (d - z) ** 2
+                if dist2 < best:
+                    best, bx, by, bz = dist2, px, py, d
+        if best > r2:
+            continue
+        out_measured[m, 0], out_measured[m, 1], out_measured[m, 2] = bx, by, bz
+        sigma = sd * z * z
+        out_weight[m] = 1.0 / (sigma * sigma)
+        keep[m] = vis[j]
+        m += 1
+    return keep[:m]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def system(Xb, Nb, P, w, R, t):
+    """(A (6, 6), g (6,)) of the point-to-plane residuals at pose (R, t) (rbot.depth_modality.DepthModality.system)."""
+    A = np.zeros((6, 6))
+    g = np.zeros(6)
+    J = np.empty(6)
+    for q in range(Xb.shape[0]):
+        nb0, nb1, nb2 = Nb[q, 0], Nb[q, 1], Nb[q, 2]
+        nc0 = R[0, 0] * nb0 + R[0, 1] * nb1 + R[0, 2] * nb2
+        nc1 = R[1, 0] * nb0 + R[1, 1] * nb1 + R[1, 2] * nb2
+        nc2 = R[2, 0] * nb0 + R[2, 1] * nb1 + R[2, 2] * nb2
+        x = R[0, 0] * Xb[q, 0] + R[0, 1] * Xb[q, 1] + R[0, 2] * Xb[q, 2] + t[0]
+        y = R[1, 0] * Xb[q, 0] + R[1, 1] * Xb[q, 1] + R[1, 2] * Xb[q, 2] + t[1]
+        z = R[2, 0] * Xb[q, 0] + R[2, 1] * Xb[q, 1] + R[2, 2] * Xb[q, 2] + t[2]
+        e = nc0 * (P[q, 0] - x) + nc1 * (P[q, 1] - y) + nc2 * (P[q, 2] - z)
+        dx, dy, dz = P[q, 0] - t[0], P[q, 1] - t[1], P[q, 2] - t[2]
+        pb0 = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+        pb1 = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
+        pb2 = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+        J[0] = nb1 * pb2 - nb2 * pb1
+        J[1] = nb2 * pb0 - nb0 * pb2
+        J[2] = nb0 * pb1 - nb1 * pb0
+        J[3], J[4], J[5] = -nb0, -nb1, -nb2
+        wq = w[q]
+        for a in range(6):
+            g[a] -= wq * e * J[a]
+            for b in range(a, 6):
+                A[a, b] += wq * J[a] * J[b]
+    for a in range(1, 6):
+        for b in range(a):
+            A[a, b] = A[b, a]
+    return A, g
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def score(depth, Xb, Nb, R, t, fx, fy, cx, cy, occlusion_m, tolerance):
+    """(explained, measured) counts of the visible model points (rbot.depth_modality.DepthModality.score)."""
+    Xc = np.empty((Xb.shape[0], 3))
+    Nc = np.empty((Xb.shape[0], 3))
+    vis = visible(Xb, Nb, R, t, Xc, Nc)
+    explained, measured = 0, 0
+    for j in range(len(vis)):
+        z = Xc[j, 2]
+        u = fx * Xc[j, 0] / z + cx
+        v = fy * Xc[j, 1] / z + cy
+        d, _, _ = _at(depth, u, v)
+        if not np.isfinite(d) or occluded(depth, u, v, z, occlusion_m):
+            continue
+        measured += 1
+        if abs(d - z) <= tolerance:
+            explained += 1
+    return explained, measured, len(vis)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def points_in_view(depth, points, R, t, fx, fy, cx, cy, occlusion_m, z_front):
+    """(M,) keep mask of the body points (M, 3) at pose (R, t): False where the depth image at the
+    point's projection shows something occlusion_m in front of z_front (the body's nearest possible
+    depth; points behind the camera are kept: the line builder refuses them)."""
+    out = np.ones(points.shape[0], np.bool_)
+    for q in range(points.shape[0]):
+        x = R[0, 0] * points[q, 0] + R[0, 1] * points[q, 1] + R[0, 2] * points[q, 2] + t[0]
+        y = R[1, 0] * points[q, 0] + R[1, 1] * points[q, 1] + R[1, 2] * points[q, 2] + t[1]
+        z = R[2, 0] * points[q, 0] + R[2, 1] * points[q, 1] + R[2, 2] * points[q, 2] + t[2]
+        if z > 1e-9:
+            out[q] = not occluded(depth, fx * x / z + cx, fy * y / z + cy, min(z, z_front), occlusion_m)
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def lines_in_view(depth, center, z, occlusion_m):
+    """(M,) keep mask of region lines: False where the depth image shows something occlusion_m in
+    front of the line's contour point (centre (M, 2) px, depth z (M,) m)."""
+    out = np.empty(center.shape[0], np.bool_)
+    for q in range(center.shape[0]):
+        out[q] = not occluded(depth, center[q, 0], center[q, 1], z[q], occlusion_m)
+    return out
