@@ -102,20 +102,14 @@ def test_surface_points_lie_on_the_surface_each_view_sees(templates_cache):
 
 
 @pytest.fixture(scope="module")
-def rgbd(templates_cache):
-    """The drill rendered over a photograph at a pose, with the renderer's depth and a wall 1.5 m away."""
+def rgbd(scene):
+    """conftest's drill frame with the renderer's depth of it and a wall 1.5 m away."""
     from rbot.bench.render import Renderer
-    from rbot.bench.sequence import MovingBackground
 
-    body, t = templates_cache("drill")
-    T = np.eye(4)
-    T[:3, :3] = exp_so3(np.array([0.4, 2.2, 0.3]))
-    T[:3, 3] = [0.03, -0.02, 0.6]
-    bg = MovingBackground(CAM, 2, seed=0).frame(0)
-    r = Renderer(CAM, [body]).render([T], background=bg, masks=False)
-    depth = r.depth.copy()
+    body, t, T, frame = scene
+    depth = Renderer(CAM, [body]).render([T], masks=False).depth.copy()
     depth[depth == 0] = 1.5
-    return t, T, r.rgb, depth
+    return t, T, frame, depth
 
 
 def _perturbed(T, rng, deg=6.0, m=0.01):

@@ -30,6 +30,7 @@ from .sequence import (
     frame_images,
     occluder_trajectory,
     random_trajectory,
+    run_renders,
 )
 
 SPLIT = "test"
@@ -65,7 +66,7 @@ def write_rgbd_sequence(root, bodies: dict, occluder, spec: SequenceSpec | None 
     from ..io import atomic_write_text
     from .bop import DEPTH_SCALE, write_models, write_scene_info
     from .depth_sensor import NOISE_MODELS, REALSENSE
-    from .parallel import check_execution, run_tasks
+    from .parallel import check_execution
 
     check_execution(workers, scheduler)
     spec = SequenceSpec() if spec is None else spec
@@ -101,19 +102,7 @@ def write_rgbd_sequence(root, bodies: dict, occluder, spec: SequenceSpec | None 
     atomic_write_text(root / "rbot_scenes.json", json.dumps({"rendering": record, "scenes": scenes}, indent=2))
     tasks = [_RgbdRender(str(root.resolve()), ids[n], b, occluder, spec, traj, occ, depth_noise)
              for n, b in bodies.items()]
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(bodies) * len(traj), desc="render RGB-D", unit="frame")
-    if workers == 1 and scheduler is None:
-        for t in tasks:
-            render_rgbd_body(t, None if bar is None else (lambda: bar.update(1)))
-    else:
-        run_tasks(tasks, workers, scheduler, on_done=None if bar is None else (lambda i, r: bar.update(len(traj))),
-                  fn=render_rgbd_body)
-    if bar is not None:
-        bar.close()
+    run_renders(tasks, render_rgbd_body, len(traj), progress, workers, scheduler, "render RGB-D")
     return root
 
 

@@ -275,7 +275,7 @@ def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSp
     processes, scheduler='tcp://host:port' on a Dask cluster (rbot.bench.parallel; root must be
     writable at the same path by every worker); the frames are the same as a serial run's."""
     from .dataset import OCCLUDER_NAME, write_camera, write_poses
-    from .parallel import check_execution, run_tasks
+    from .parallel import check_execution
 
     check_execution(workers, scheduler)
     root = Path(root)
@@ -293,20 +293,28 @@ def write_sequence(root, bodies: dict, occluder, spec: SequenceSpec = SequenceSp
     occluder.mesh.copy().apply_scale(1000.0).export(root / f"{OCCLUDER_NAME}.obj")
     tasks = [_BodyRender(str(root.resolve()), name, body, occluder, spec, traj, occ, restart)
              for name, body in bodies.items()]
+    run_renders(tasks, render_body, len(traj), progress, workers, scheduler, "render")
+    return root
+
+
+def run_renders(tasks, fn, n_frames: int, progress: bool, workers: int, scheduler, desc: str) -> None:
+    """fn(task, on_frame) for every task (a body's frames), in this process or in workers
+    (rbot.bench.parallel), with one progress bar over all frames."""
+    from .parallel import run_tasks
+
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(bodies) * len(traj), desc="render", unit="frame")
+        bar = tqdm(total=len(tasks) * n_frames, desc=desc, unit="frame")
     if workers == 1 and scheduler is None:
         for t in tasks:
-            render_body(t, None if bar is None else (lambda: bar.update(1)))
+            fn(t, None if bar is None else (lambda: bar.update(1)))
     else:
-        run_tasks(tasks, workers, scheduler, on_done=None if bar is None else (lambda i, r: bar.update(len(traj))),
-                  fn=render_body)
+        run_tasks(tasks, workers, scheduler, on_done=None if bar is None else (lambda i, r: bar.update(n_frames)),
+                  fn=fn)
     if bar is not None:
         bar.close()
-    return root
 
 
 @dataclass
