@@ -1,4 +1,4 @@
-"""issue 29: the commands and the tracker's start / correct API refuse what they cannot use, in one
+"""The commands and the tracker's start / correct API refuse what they cannot use, in one
 line naming the problem and the fix, and never rewrite an input. Ids: docs/robustness.md, section
 "Commands and the tracker API"."""
 import json

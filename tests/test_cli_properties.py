@@ -1,4 +1,4 @@
-"""issue 29: every command's argument parsing, driven by random option values (numbers, paths and
+"""Every command's argument parsing, driven by random option values (numbers, paths and
 enumerations, valid or not), ends in exit code 0, 1 or 2 with a message, never in a traceback. Each
 command gets one input that always fails (a mesh that is not one, a mesh unit that makes the
 dataset's mesh implausible, a missing video), so that no example tracks, renders or precomputes

@@ -1,5 +1,5 @@
 """Every command validates its arguments and paths before any work, answers with one clear line and
-exit code 1, and never destroys a file (issue 10, item 6). Ids match docs/robustness.md."""
+exit code 1, and never destroys a file. Ids match docs/robustness.md."""
 import numpy as np
 import pytest
 from conftest import MESHES

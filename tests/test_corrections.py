@@ -1,4 +1,4 @@
-"""issue 14: late corrections from another system (Tracker.correct, rbot.corrections)."""
+"""Late corrections from another system (Tracker.correct, rbot.corrections)."""
 import numpy as np
 import pytest
 from conftest import requires_render

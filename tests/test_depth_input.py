@@ -1,4 +1,4 @@
-"""Depth as input (issue 30, item 5): every form a user's depth comes in (float32 / float64 metres,
+"""Depth as input: every form a user's depth comes in (float32 / float64 metres,
 16-bit PNG in 1 mm, TUM's 1/5000 m and BOP's 0.1 mm, float TIFF, .npy, a folder in natural order)
 becomes the (H, W) float32 metres with NaN the tracker takes; every bad form is refused with the fix;
 a depth camera of its own is registered to the colour camera (rbot.depth_image.register_depth); and

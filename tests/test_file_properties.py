@@ -130,7 +130,7 @@ def test_corrupted_template_files(template_bytes, edits, how):
     assert t.mesh_hash == body.mesh_hash and np.isfinite(t.centers).all()
 
 
-# ------------------------------------------------------------------ issue 29: every reader, random content
+# ------------------------------------------------------------------ every reader, random content
 def _png(h=8, w=8) -> bytes:
     import cv2
 

@@ -1,4 +1,4 @@
-"""issue 14: starting from a 2D box instead of a pose (Tracker.initialize, rbot.initialize)."""
+"""Starting from a 2D box instead of a pose (Tracker.initialize, rbot.initialize)."""
 import numpy as np
 import pytest
 from conftest import requires_render

@@ -108,7 +108,7 @@ def test_recovery_beyond_the_basin(scene, displacement):
 
 
 def test_a_refinement_of_the_same_frame_is_not_motion(scene):
-    """issue 12: rbot track refines frame 0 after the reset; the constant-velocity model must not take
+    """Rbot track refines frame 0 after the reset; the constant-velocity model must not take
     that refinement for motion (it extrapolated it, starting frame 1 9 deg off on real frames)."""
     from rbot.geometry import exp_so3
 
@@ -131,7 +131,7 @@ def test_a_refinement_of_the_same_frame_is_not_motion(scene):
 
 @requires_render
 def test_normalised_confidence_stays_above_the_threshold_on_noisy_frames(scene):
-    """issue 12: on frames blurred and then hit by noise of 25 grey levels, the plain confidence at the
+    """On frames blurred and then hit by noise of 25 grey levels, the plain confidence at the
     right pose falls (toward the lost threshold); the normalised one, divided by what the colour model
     itself can separate, stays above the threshold at every right pose."""
     import cv2
@@ -156,7 +156,7 @@ def test_normalised_confidence_stays_above_the_threshold_on_noisy_frames(scene):
 
 @requires_render
 def test_reference_separability_keeps_a_contaminated_colour_model_lost(scene):
-    """issue 12: a track that has drifted 3 cm off and keeps updating the colour model there teaches
+    """A track that has drifted 3 cm off and keeps updating the colour model there teaches
     it the background as body; normalised by the model's current separability, the confidence of
     the wrong pose climbs back above the lost threshold within ten frames (the loss hides itself);
     normalised by the separability the model had when it was initialised, it stays far below."""

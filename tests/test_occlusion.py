@@ -1,4 +1,4 @@
-"""issue 13: occlusion between bodies from a rasterised coarse depth image (rbot.occlusion)."""
+"""Occlusion between bodies from a rasterised coarse depth image (rbot.occlusion)."""
 import numpy as np
 import pytest
 from conftest import requires_render

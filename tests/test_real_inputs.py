@@ -1,4 +1,4 @@
-"""Files as other tools and the public datasets write them (issue 10): each test reproduces one thing a
+"""Files as other tools and the public datasets write them: each test reproduces one thing a
 user saw, with fixtures written in the published byte formats, not by rbot's own writers.
 Ids match docs/robustness.md."""
 import json

@@ -124,7 +124,7 @@ def test_track_two_bodies_from_an_image_folder(tmp_path):
 
 @requires_render
 def test_track_from_a_box(tmp_path, capsys):
-    """issue 14: rbot track --init-box X,Y,W,H on an image folder: the first pose is found in the box
+    """Rbot track --init-box X,Y,W,H on an image folder: the first pose is found in the box
     (the drill's box grown by 10 %), and the run tracks on; an empty box is a clear error."""
     from rbot import RBOT_INTRINSICS as RCAM
     from rbot import Body, TemplateConfig
