@@ -6,6 +6,7 @@ import numpy as np
 from numba import njit
 
 HALF = 5  # rbot.depth_modality.WINDOW_HALF
+OCCLUDED_AT_MOST = 0.5  # rbot.depth_modality.OCCLUDED_AT_MOST
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -56,13 +57,21 @@ def correspondences(depth, Xb, Nb, R, t, fx, fy, cx, cy, radius, sd, occlusion_m
     Nc = np.empty((Xb.shape[0], 3))
     vis = visible(Xb, Nb, R, t, Xc, Nc)
     keep = np.empty(len(vis), np.int64)
+    n_occ, n_meas = 0, 0
+    for j in range(len(vis)):
+        u = fx * Xc[j, 0] / Xc[j, 2] + cx
+        v = fy * Xc[j, 1] / Xc[j, 2] + cy
+        d, _, _ = _at(depth, u, v)
+        n_meas += np.isfinite(d)
+        n_occ += occluded(depth, u, v, Xc[j, 2], occlusion_m)
+    test_occlusion = n_occ <= OCCLUDED_AT_MOST * max(n_meas, 1)
     m = 0
     r2 = radius * radius
     for j in range(len(vis)):
         x, y, z = Xc[j, 0], Xc[j, 1], Xc[j, 2]
         u = fx * x / z + cx
         v = fy * y / z + cy
-        if occluded(depth, u, v, z, occlusion_m):
+        if test_occlusion and occluded(depth, u, v, z, occlusion_m):
             continue
         step = max(fx * radius / (z * HALF), 1.0)
         best = np.inf
@@ -127,16 +136,24 @@ def score(depth, Xb, Nb, R, t, fx, fy, cx, cy, occlusion_m, tolerance):
     Xc = np.empty((Xb.shape[0], 3))
     Nc = np.empty((Xb.shape[0], 3))
     vis = visible(Xb, Nb, R, t, Xc, Nc)
+    n_occ, n_meas = 0, 0
+    for j in range(len(vis)):
+        u = fx * Xc[j, 0] / Xc[j, 2] + cx
+        v = fy * Xc[j, 1] / Xc[j, 2] + cy
+        d, _, _ = _at(depth, u, v)
+        n_meas += np.isfinite(d)
+        n_occ += occluded(depth, u, v, Xc[j, 2], occlusion_m)
+    test_occlusion = n_occ <= OCCLUDED_AT_MOST * n_meas
     explained, measured = 0, 0
     for j in range(len(vis)):
         z = Xc[j, 2]
         u = fx * Xc[j, 0] / z + cx
         v = fy * Xc[j, 1] / z + cy
         d, _, _ = _at(depth, u, v)
-        if not np.isfinite(d) or occluded(depth, u, v, z, occlusion_m):
+        if not np.isfinite(d) or (test_occlusion and occluded(depth, u, v, z, occlusion_m)):
             continue
         measured += 1
-        if abs(d - z) <= tolerance:
+        if abs(d - z) <= tolerance * max(z, 1.0) ** 2:  # the noise grows with z^2
             explained += 1
     return explained, measured, len(vis)
 

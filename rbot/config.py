@@ -51,14 +51,20 @@ def _check_types(section) -> None:
         if f.type == "int":
             ok = isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) and abs(int(v)) < 2**62
             _need(ok, f"{where} must be an integer, got {v!r}")
+            object.__setattr__(section, f.name, int(v))  # numpy scalars become Python's: to_dict is JSON-ready
         elif f.type == "float":
             _need(_is_number(v) and _finite(v), f"{where} must be a finite number, got {v!r}")
+            object.__setattr__(section, f.name, float(v))
         elif f.type == "bool":
             _need(isinstance(v, (bool, np.bool_)),
                   f"{where} must be True or False, got {v!r} (a string such as 'false' is not a boolean)")
+            object.__setattr__(section, f.name, bool(v))
         elif f.type == "tuple":
-            ok = isinstance(v, (list, tuple, np.ndarray)) and all(_is_number(x) and _finite(x) for x in v)
+            ok = (isinstance(v, (list, tuple)) or (isinstance(v, np.ndarray) and v.ndim == 1)) and all(
+                _is_number(x) and _finite(x) for x in v)
             _need(ok, f"{where} must be a sequence of finite numbers, got {v!r}")
+            object.__setattr__(section, f.name, tuple(int(x) if isinstance(x, (int, np.integer)) else float(x)
+                                                      for x in v))
 
 
 def _need(cond, msg: str) -> None:

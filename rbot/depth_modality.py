@@ -9,7 +9,10 @@ projection lies `depth.occlusion_m` in front of it is occluded and left out (occ
 modelled: a hand, another object); so is a region line whose contour point the depth image shows
 covered by something `depth.occlusion_m` in front of the whole body (its bounding sphere at the
 current pose: a line is never dropped for a nearer part of the body itself, which a pose a few
-degrees off would otherwise do to exactly the lines that correct it).
+degrees off would otherwise do to exactly the lines that correct it). When most of the body
+reads as occluded, the pose lies behind the measured surface rather than behind an occluder
+(OCCLUDED_AT_MOST): then nothing is left out, the correspondences pull the pose forward and the
+score counts those points as unexplained.
 
 The residual is point to plane along the model normal, e = n_c . (P - X_c), with standard
 deviation sigma = depth.standard_deviation(i) * z^2 (z in metres: the sensor's noise law). With the
@@ -34,6 +37,13 @@ WINDOW_HALF = 5  # the search window is sampled on (2 * WINDOW_HALF + 1)^2 pixel
 _OFFSETS = np.stack(np.meshgrid(np.arange(-WINDOW_HALF, WINDOW_HALF + 1),
                                 np.arange(-WINDOW_HALF, WINDOW_HALF + 1)), -1).reshape(-1, 2).astype(np.float64)
 MIN_POINTS = 10  # fewer depth correspondences (or scored points) than this: the modality says nothing
+# region lines: occluded where something is in front of min(the line's depth, the body origin's depth - FRONT_SHARE x
+# its bounding radius). 1: in front of the whole body. 0 (in front of the origin) caught an occluder 8 cm before the
+# drill's origin (the frame's confidence 0.60 -> 0.88) but dropped the L-bracket's lines where one arm stands before
+# the other at a pose a few degrees off (frame 1 of its RGB-D sequence: 1.4 -> 8.6 deg); the model's own rendered
+# depth at the line would tell the two apart (not built).
+FRONT_SHARE = 1.0
+OCCLUDED_AT_MOST = 0.5  # a larger share of measured points (or region lines) reads as a pose behind the surface
 
 
 @dataclass
@@ -110,6 +120,22 @@ class DepthModality:
         """Whether the templates carry surface points (files of format 2 do)."""
         return self.n_points > 0
 
+    @property
+    def enabled(self) -> bool:
+        """Whether a depth image is fused: depth.enabled and templates with surface points."""
+        return self.config.depth.enabled and self.available
+
+    def prepare(self, depth):
+        """A frame's raw depth image checked and undistorted like the frames (rbot.depth_image), or
+        None when there is none or the modality is off (depth.enabled, templates without points); a
+        depth image is checked even then, so that a wrong one is never passed over in silence."""
+        if depth is None:
+            return None
+        from .depth_image import undistort_depth
+
+        d = undistort_depth(depth, self.intrinsics)
+        return d if self.enabled else None
+
     def correspondences(self, depth, T, i: int) -> DepthPoints | None:
         """The measured point of every visible model point at pose T in iteration i, or None when
         fewer than MIN_POINTS were found."""
@@ -128,7 +154,9 @@ class DepthModality:
             return None
         z = Xc[:, 2]
         u, v = cam.fx * Xc[:, 0] / z + cam.cx, cam.fy * Xc[:, 1] / z + cam.cy
-        keep = ~_occluded(depth, u, v, z, cfg.occlusion_m)
+        occ = _occluded(depth, u, v, z, cfg.occlusion_m)
+        measured = np.isfinite(_sample(depth, u, v)[0])
+        keep = ~occ if occ.sum() <= OCCLUDED_AT_MOST * max(measured.sum(), 1) else np.ones(len(z), bool)
         r = cfg.radius(i)
         step = np.maximum(cam.fx * r / (z * WINDOW_HALF), 1.0)  # px between window samples
         su = u[:, None] + step[:, None] * _OFFSETS[:, 0]
@@ -175,20 +203,43 @@ class DepthModality:
                 depth, Xb, Nb, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), cam.fx, cam.fy,
                 cam.cx, cam.cy, cfg.occlusion_m, cfg.score_tolerance_m)
             return None if n_visible < MIN_POINTS or measured < MIN_POINTS else explained / measured
+        # (the kernel applies the same rules: OCCLUDED_AT_MOST and the z^2-scaled tolerance)
         _, _, Xc, _ = _visible_points(self.templates, T, self.n_points)
         if len(Xc) < MIN_POINTS:
             return None
         z = Xc[:, 2]
         u, v = cam.fx * Xc[:, 0] / z + cam.cx, cam.fy * Xc[:, 1] / z + cam.cy
         d, _, _ = _sample(depth, u, v)
-        measured = np.isfinite(d) & ~_occluded(depth, u, v, z, cfg.occlusion_m)
+        measured = np.isfinite(d)
+        occ = _occluded(depth, u, v, z, cfg.occlusion_m)
+        if occ.sum() <= OCCLUDED_AT_MOST * measured.sum():
+            measured &= ~occ
         if measured.sum() < MIN_POINTS:
             return None
-        return float(np.mean(np.abs(d[measured] - z[measured]) <= cfg.score_tolerance_m))
+        tolerance = cfg.score_tolerance_m * np.maximum(z[measured], 1.0) ** 2  # the noise grows with z^2
+        return float(np.mean(np.abs(d[measured] - z[measured]) <= tolerance))
 
     def line_filter(self, depth) -> "DepthOcclusion":
         """The region lines' occlusion test for this frame's depth image (DepthOcclusion)."""
         return DepthOcclusion(depth, self.config.depth.occlusion_m, 0.5 * self.templates.diameter, self.kernels)
+
+    def lines_occlusion(self, depth, T, other=None):
+        """The region lines' occlusion test at pose T: the depth image's, and `other`'s (the other
+        bodies of a MultiTracker) where there is one."""
+        in_depth = self.line_filter(depth).at(T)
+        return in_depth if other is None else (lambda c, X: other(c, X) & in_depth(c, X))
+
+    def covered_share(self, depth, T, n_lines: int) -> float:
+        """The share of the first n_lines contour points of T's closest view that the depth image
+        shows covered by something in front of the body (the colour model is not updated at a pose
+        an occluder covers: it would learn the occluder's colours)."""
+        t, cam = self.templates, self.intrinsics
+        Xc = t.centers64[t.closest_view(T), :n_lines] @ T[:3, :3].T + T[:3, 3]
+        Xc = Xc[Xc[:, 2] > 1e-6]
+        if not len(Xc):
+            return 0.0
+        c = np.column_stack([cam.fx * Xc[:, 0] / Xc[:, 2] + cam.cx, cam.fy * Xc[:, 1] / Xc[:, 2] + cam.cy])
+        return float(1.0 - self.line_filter(depth).at(T)(c, Xc).mean())
 
 
 class DepthOcclusion:
@@ -203,12 +254,22 @@ class DepthOcclusion:
 
     def at(self, T) -> "DepthOcclusion":
         """The test for the body at pose T."""
-        self.z_front = float(T[2, 3]) - self.radius
+        self.z_front = float(T[2, 3]) - self.radius * FRONT_SHARE
         return self
 
     def __call__(self, center, Xc):
-        z = np.full(len(center), self.z_front)
+        z = np.minimum(Xc[:, 2], self.z_front)
         if self.kernels is not None:
-            return self.kernels.lines_in_view(self.depth, np.ascontiguousarray(center, dtype=np.float64), z,
+            keep = self.kernels.lines_in_view(self.depth, np.ascontiguousarray(center, dtype=np.float64), z,
                                               self.occlusion_m)
-        return ~_occluded(self.depth, center[:, 0], center[:, 1], z, self.occlusion_m)
+        else:
+            keep = ~_occluded(self.depth, center[:, 0], center[:, 1], z, self.occlusion_m)
+        return unless_most(keep)
+
+
+def unless_most(keep: np.ndarray) -> np.ndarray:
+    """The keep mask of an occlusion test, or all True when it would leave out more than
+    OCCLUDED_AT_MOST of them (the pose is behind the measured surface, not behind an occluder)."""
+    if len(keep) and (~keep).sum() > OCCLUDED_AT_MOST * len(keep):
+        return np.ones(len(keep), dtype=bool)
+    return keep

@@ -64,9 +64,10 @@ class MultiTracker:
         self._closed = [front_faces_suffice(m) for m in meshes]
         self._depth_buffers = None  # (h, w) per body, reused by track()
 
-    @property
-    def n_bodies(self) -> int:
-        return len(self.trackers)
+    uses_depth = property(lambda self: any(tr.uses_depth for tr in self.trackers),
+                          doc="whether a depth image given to track() is fused for some body")
+
+    n_bodies = property(lambda self: len(self.trackers), doc="how many bodies are tracked")
 
     def reset(self, frame=None, poses=None, which=None):
         """Reset every body's colour model (or only body `which`), re-initialising from frame and poses."""

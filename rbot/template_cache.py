@@ -105,3 +105,38 @@ def default_cache_path(body, config: TemplateConfig) -> Path:
     tag = (f"n{c.n_divides}-p{c.n_points}-r{c.sphere_radius:g}-s{c.image_size}-seed{c.seed}-d{c.n_surface_points}"
            f"-g{GENERATOR_REVISION}")
     return root / f"{body.name}-{body.mesh_hash[:16]}-{tag}.npz"
+
+
+def body_and_templates(mesh, unit_in_metres=1.0, template_config=None, cache=True, T_body_mesh=None,
+                       progress: bool = False):
+    """(Body, Templates) from a mesh file path, a trimesh.Trimesh or an rbot.Body. template_config:
+    a TemplateConfig or a dict of its fields. cache=True: rbot's cache (~/.cache/rbot or
+    $RBOT_CACHE, regenerated when stale); a path: that file, used if it matches, written if
+    missing, never overwritten; False: no file."""
+    import trimesh
+
+    from .body import Body
+    from .templates import TemplateConfig
+
+    if isinstance(mesh, Body):
+        body = mesh
+    elif isinstance(mesh, trimesh.Trimesh):
+        body = Body.from_trimesh(mesh, unit_in_metres, T_body_mesh)
+    elif isinstance(mesh, (str, bytes)) or hasattr(mesh, "__fspath__"):
+        body = Body.from_file(mesh, unit_in_metres, T_body_mesh)
+    else:
+        raise InputError(f"mesh must be a mesh file path, a trimesh.Trimesh or an rbot.Body, got {type(mesh).__name__}")
+    if template_config is None:
+        tcfg = TemplateConfig()
+    elif isinstance(template_config, dict):
+        tcfg = TemplateConfig.from_dict(template_config)
+    elif isinstance(template_config, TemplateConfig):
+        tcfg = template_config
+    else:
+        raise InputError(f"template_config must be a TemplateConfig or a dict of its fields, got "
+                         f"{type(template_config).__name__}")
+    if cache is True:
+        return body, cached_templates(body, tcfg, progress=progress)
+    if cache is False or cache is None:
+        return body, load_or_generate(body, tcfg, None, progress=progress)
+    return body, load_or_generate(body, tcfg, cache, progress=progress)  # the user's file: never overwritten

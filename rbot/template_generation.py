@@ -271,6 +271,8 @@ def surface_points(mesh, dirs: np.ndarray, radius: float, diameter: float, n: in
     o, d = origins[ray_idx], rays[ray_idx]
     s_hit = np.einsum("ij,ij->i", mesh.vertices[mesh.faces[tri, 0]] - o, face_n) / np.einsum("ij,ij->i", d, face_n)
     loc = o + s_hit[:, None] * d
+    finite = np.isfinite(loc).all(axis=1) & np.isfinite(face_n).all(axis=1)  # a degenerate face: no point
+    view_of, loc, face_n = view_of[finite], loc[finite], face_n[finite]
     face_n = np.where((np.einsum("ij,ij->i", face_n, rays[ray_idx]) > 0)[:, None], -face_n, face_n)
     order = np.argsort(view_of, kind="stable")
     view_of, loc, face_n = view_of[order], loc[order], face_n[order]

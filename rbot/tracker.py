@@ -176,6 +176,8 @@ class Tracker:
     def from_mesh(cls, mesh, intrinsics: Intrinsics, unit_in_metres=1.0, config: TrackerConfig | None = None,
                   template_config=None, cache=True, T_body_mesh=None, progress: bool = False) -> "Tracker":
         """Build a tracker from a mesh file, a trimesh.Trimesh or an rbot.Body (see body_and_templates)."""
+        from .template_cache import body_and_templates
+
         body, t = body_and_templates(mesh, unit_in_metres, template_config, cache, T_body_mesh, progress)
         tracker = cls(t, intrinsics, config)
         tracker.body = body
@@ -216,8 +218,8 @@ class Tracker:
             t0 = self.timers.tic()
             result, T_final = self.recovery.search(self, frame, T_given, result, T_final)
             self.timers.toc("recovery", t0)
-        if T_final is not None and not (cfg.recovery.enabled and result.lost):         # update the colour model
-            self.update_colour_model(frame, T_final)
+        if T_final is not None and not (cfg.recovery.enabled and result.lost) and self._unoccluded(T_final):
+            self.update_colour_model(frame, T_final)                           # update the colour model
         return remember(self, result, refine, frame)                           # motion model, last good pose
 
     def initialize(self, frame, box, distance=None, rotation=None, n_candidates=None, min_contrast=None):
@@ -232,23 +234,17 @@ class Tracker:
         frame = check_frame(frame, self.intrinsics)
         return frame if self._undistort is None else self._undistort(frame)
 
-    def prepare_depth(self, depth):
-        """A raw depth image checked and undistorted like the frames (rbot.depth_image), or None when
-        there is none or the depth modality is off (config.depth.enabled, templates without points)."""
-        if depth is None or not self.config.depth.enabled or not self.depth.available:
-            return None
-        from .depth_image import undistort_depth
+    uses_depth = property(lambda self: self.depth.enabled, doc="whether a depth image given to track() is fused")
 
-        return undistort_depth(depth, self.intrinsics)
+    def prepare_depth(self, depth):
+        """A raw depth image checked and undistorted like the frames, or None (DepthModality.prepare)."""
+        return self.depth.prepare(depth)
 
     def _colour_model_ready(self, frame, T) -> bool:
-        """False when tracking cannot start: the body is behind the camera, or the colour model is
-        not initialised and cannot be from this frame at T."""
-        if T[2, 3] <= 0:
-            return False
-        if not self.histograms.initialized:
+        """False when the body is behind the camera, or the colour model cannot be learnt at T."""
+        if T[2, 3] > 0 and not self.histograms.initialized:
             self._initialise_colour_model(frame, T)
-        return self.histograms.initialized
+        return T[2, 3] > 0 and self.histograms.initialized
 
     def _initialise_colour_model(self, frame, T) -> None:
         self.backend.update_colour_model(self.method, self.histograms, frame, T)
@@ -264,8 +260,7 @@ class Tracker:
                                        fused)
 
     def iterate_and_evaluate(self, frame, T_given, start, method):
-        """All correspondence iterations of `method` from pose `start`, then the confidence at the
-        pose they end at: (TrackResult, final pose or None) as evaluate gives them."""
+        """All iterations of `method` from `start`, then evaluate(): (TrackResult, final pose or None)."""
         T, n = self.iterate(frame, start, range(method.config.optimizer.n_corr_iterations), method=method)
         return self.evaluate(frame, T_given, T, n)
 
@@ -275,7 +270,7 @@ class Tracker:
         carries T_given, lost=True and None."""
         t0 = self.timers.tic()
         T = polar_step(T)
-        view, n_valid, confidence = self.backend.score(self.method, self.histograms, frame, T, self.occlusion)
+        view, n_valid, confidence = self.backend.score(self.method, self.histograms, frame, T, self._occlusion_at(T))
         if n_valid < self.config.lines.min_valid_lines:
             self.timers.toc("confidence", t0)
             return TrackResult(T_given, n_valid, 0.0, True, n_iter, view), None
@@ -288,6 +283,14 @@ class Tracker:
         self.timers.toc("confidence", t0)
         lost = confidence < self.config.confidence.lost_threshold
         return TrackResult(T, n_valid, confidence, lost, n_iter, view, depth_score=depth_score), T
+
+    def _occlusion_at(self, T):
+        """The lines' occlusion test at T: the other bodies' and what the depth image shows in front."""
+        return self.occlusion if self._depth is None else self.depth.lines_occlusion(self._depth, T, self.occlusion)
+
+    def _unoccluded(self, T) -> bool:
+        """Whether the colour model may learn at T (not where an occluder covers 10 % of the lines)."""
+        return self._depth is None or self.depth.covered_share(self._depth, T, self.config.lines.n_lines) <= 0.1
 
     def update_colour_model(self, frame, T) -> bool:
         """Once per frame at the final pose: sample fg/bg pixels along the contour normals."""
@@ -323,60 +326,20 @@ class Tracker:
 
         return correct(self, T_camera_body, frame_index, force)
 
-    @property
-    def frame_index(self) -> int:
-        """Index of the current frame: 0 after reset(frame, pose), +1 per track(); -1 before."""
-        return self.history.index
+    frame_index = property(lambda self: self.history.index,
+                           doc="index of the current frame: 0 after reset(frame, pose), +1 per track(); -1 before")
 
-    @property
-    def last_good_pose(self):
-        """The last pose that was not lost (4x4 copy), or None."""
-        return None if self._last_good is None else self._last_good.copy()
+    last_good_pose = property(lambda self: None if self._last_good is None else self._last_good.copy(),
+                              doc="the last pose that was not lost (4x4 copy), or None")
 
     profile = property(lambda self: self.timers.enabled, lambda self, on: setattr(self.timers, "enabled", bool(on)),
                        doc="True: TrackResult.timings_ms holds each stage's time (benchmarks); off by default")
     stage_ms = property(lambda self: self.timers.ms, doc="the last frame's time per stage (ms), with profile on")
 
 
-def body_and_templates(mesh, unit_in_metres=1.0, template_config=None, cache=True, T_body_mesh=None,
-                       progress: bool = False):
-    """(Body, Templates) from a mesh file path, a trimesh.Trimesh or an rbot.Body. template_config:
-    a TemplateConfig or a dict of its fields. cache=True: rbot's cache (~/.cache/rbot or
-    $RBOT_CACHE, regenerated when stale); a path: that file, used if it matches, written if
-    missing, never overwritten; False: no file."""
-    import trimesh
-
-    from .body import Body
-    from .template_cache import cached_templates, load_or_generate
-    from .templates import TemplateConfig
-
-    if isinstance(mesh, Body):
-        body = mesh
-    elif isinstance(mesh, trimesh.Trimesh):
-        body = Body.from_trimesh(mesh, unit_in_metres, T_body_mesh)
-    elif isinstance(mesh, (str, bytes)) or hasattr(mesh, "__fspath__"):
-        body = Body.from_file(mesh, unit_in_metres, T_body_mesh)
-    else:
-        raise InputError(f"mesh must be a mesh file path, a trimesh.Trimesh or an rbot.Body, got {type(mesh).__name__}")
-    if template_config is None:
-        tcfg = TemplateConfig()
-    elif isinstance(template_config, dict):
-        tcfg = TemplateConfig.from_dict(template_config)
-    elif isinstance(template_config, TemplateConfig):
-        tcfg = template_config
-    else:
-        raise InputError(f"template_config must be a TemplateConfig or a dict of its fields, got "
-                         f"{type(template_config).__name__}")
-    if cache is True:
-        return body, cached_templates(body, tcfg, progress=progress)
-    if cache is False or cache is None:
-        return body, load_or_generate(body, tcfg, None, progress=progress)
-    return body, load_or_generate(body, tcfg, cache, progress=progress)  # the user's file: never overwritten
-
-
 def track(frame, T_camera_body, mesh=None, intrinsics: Intrinsics | None = None, unit_in_metres=1.0,
-          tracker: Tracker | None = None, config: TrackerConfig | None = None) -> TrackResult:
-    """One-body convenience: refine T_camera_body on frame.
+          tracker: Tracker | None = None, config: TrackerConfig | None = None, depth=None) -> TrackResult:
+    """One-body convenience: refine T_camera_body on frame (and its depth image, as Tracker.track).
 
     With tracker=, the call is tracker.track(frame, T_camera_body) (the tracker keeps its colour
     model across frames). With mesh= and intrinsics=, every call is independent: a fresh tracker
@@ -395,7 +358,7 @@ def track(frame, T_camera_body, mesh=None, intrinsics: Intrinsics | None = None,
             _TEMPLATES[key] = proto
         tracker = Tracker(proto.templates, intrinsics, config)
         tracker.reset(frame, T_camera_body)
-    return tracker.track(frame, T_camera_body)
+    return tracker.track(frame, T_camera_body, depth=depth)
 
 
 def _mtime(mesh):

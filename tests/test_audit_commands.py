@@ -378,3 +378,15 @@ def test_C23_correct_and_reset_arguments(tracker_and_frame):
     with pytest.raises(InputError, match="millimetres"):
         tr.reset(frame, pose(600.0))
     assert tr.frame_index == 0  # the refused resets left the tracker as it was
+
+
+def test_C27_set_and_grid_values_too_deep_or_too_long_are_refused(capsys):
+    """--set / --grid values that JSON cannot hold (5000 digits, 100000 nested brackets): one line, exit 1."""
+    from rbot.cli import main
+
+    for argv in (["evaluate", "/nonexistent", "--set", "lines.scales=" + "[" * 100000],
+                 ["study", "/nonexistent", "--grid", "lines.n_lines=" + "9" * 5000],
+                 ["study", "/nonexistent", "--grid", "lines.scales=" + "[" * 100000]):
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert "error" in err and "Traceback" not in err

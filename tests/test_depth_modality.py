@@ -149,9 +149,10 @@ def test_both_backends_take_the_same_rgbd_steps(rgbd):
 
 @requires_render
 def test_an_occluder_nobody_modelled_is_left_out(rgbd):
-    """A flat green slab 8 cm in front of the body over the left half of its image (a hand nobody
-    modelled), in colour and depth: the model points and region lines it covers are left out, and
-    the pose converges as near as on the clean frame (the same 5 starts; colour alone beside it)."""
+    """A flat green slab 8 cm in front of the body's origin over the left half of its image (a hand
+    nobody modelled), in colour and depth: the model points it covers are left out (region lines
+    only for what is in front of the whole body: rbot.depth_modality.FRONT_SHARE), and the pose
+    converges as near as on the clean frame."""
     t, T, frame, depth = rgbd
     u0 = CAM.fx * T[0, 3] / T[2, 3] + CAM.cx
     left = np.arange(depth.shape[1]) < u0 - 10
@@ -165,6 +166,23 @@ def test_an_occluder_nobody_modelled_is_left_out(rgbd):
         tr.reset(frame, T)  # the colour model learnt before the occluder came
         e_t, e_r = pose_errors(tr.track(covered, P, depth=occluded).T_camera_body, T)
         assert e_t < 0.003 and e_r < 1.0, (e_t, e_r)
+
+
+@requires_render
+@pytest.mark.parametrize("dz", [0.08, 0.12, -0.08])
+def test_a_pose_behind_the_surface_is_not_taken_for_an_occluder(rgbd, dz):
+    """Started 8-12 cm too far (most of the body's own surface then lies "in front" of the model)
+    or too near: the occlusion tests stand aside when most of the body would read as occluded, the
+    depth pulls the pose back (within 2 mm / 1 deg, as colour alone), and the depth score of the
+    start counts those points as unexplained (0, not None)."""
+    t, T, frame, depth = rgbd
+    P = T.copy()
+    P[:3, 3] *= (T[2, 3] + dz) / T[2, 3]
+    tr = Tracker(t, CAM)
+    tr.reset(frame, T)
+    e_t, e_r = pose_errors(tr.track(frame, P, depth=depth).T_camera_body, T)
+    assert e_t < 0.002 and e_r < 1.0, (e_t, e_r)
+    assert tr.depth.score(tr.prepare_depth(depth), P) < 0.05
 
 
 @requires_render
@@ -209,3 +227,14 @@ def test_bad_depth_is_refused_before_tracking(templates_cache):
                       (np.full((CAM.height, CAM.width), 600.0, np.float32), "millimetres")):
         with pytest.raises(InputError, match=says):
             tr.track(frame, T, depth=bad)
+
+
+def test_numpy_scalars_in_the_config_come_back_as_json():
+    """A config built from numpy values (a loaded table, a sweep) serialises: its sections hold
+    Python ints, floats, bools and tuples."""
+    import json
+
+    c = TrackerConfig().with_values({"lines.n_lines": np.int64(100), "confidence.lost_threshold": np.float32(0.4),
+                                     "motion.prediction": np.bool_(True), "lines.scales": np.array([5, 2, 1])})
+    back = TrackerConfig.from_dict(json.loads(json.dumps(c.to_dict())))
+    assert back == c and back.lines.scales == (5, 2, 1) and type(back.lines.n_lines) is int

@@ -12,10 +12,14 @@ __all__ = ["Backend", "make_backend", "numba_available"]
 
 
 def numba_available() -> bool:
-    """Whether the numba package is installed (the compiled backend's kernels need it)."""
-    import importlib.util
+    """Whether numba imports (installed, and built for this numpy): the compiled kernels need it."""
+    import importlib
 
-    return importlib.util.find_spec("numba") is not None
+    try:
+        importlib.import_module("numba")
+    except ImportError:
+        return False
+    return True
 
 
 def make_backend(name: str = "auto") -> Backend:

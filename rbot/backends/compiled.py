@@ -5,7 +5,7 @@ import numpy as np
 
 from .. import _kernels
 from ..correspondence import Lines
-from ..depth_modality import DepthOcclusion
+from ..depth_modality import DepthOcclusion, unless_most
 from ..occlusion import OcclusionMap
 from .base import Backend
 from .numpy_ref import valid_projection
@@ -41,7 +41,8 @@ class CompiledBackend(Backend):
                 keep = occlusion.kernels.points_in_view(
                     occlusion.depth, method.templates.centers64[view, :method.config.lines.n_lines],
                     np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), cam.fx, cam.fy, cam.cx, cam.cy,
-                    occlusion.occlusion_m, float(T[2, 3]) - occlusion.radius)
+                    occlusion.occlusion_m, occlusion.at(T).z_front)
+                keep = unless_most(keep[:method.config.lines.n_lines])
         else:
             proj, keep = valid_projection(method, T, scale, view, occlusion)
             view = proj.view

@@ -120,7 +120,8 @@ def run_sequence(tracker, dataset, obj: str, variant: str, frame_step: int = 1,
     cam = dataset.camera_of(obj, img_variant) if scorer is not None else None
     n_resets = 0
     recoveries = 0
-    with_depth = dataset.has_depth(obj, img_variant) and _takes_depth(tracker)
+    with_depth = (dataset.has_depth(obj, img_variant) and _takes_depth(tracker)
+                  and getattr(tracker, "uses_depth", True))  # a colour-only tracker: no depth image read
     for i in idx[1:]:
         frame = dataset.frame(obj, img_variant, i)
         kw = {"depth": dataset.depth(obj, img_variant, i)} if with_depth else {}

@@ -136,7 +136,7 @@ def parse_settings(items) -> dict:
             raise InputError(f"--set {item!r}: {str(e).split(': ', 1)[1]}") from None
         try:
             v = json.loads(value.strip().lower() if value.strip().lower() in ("true", "false") else value)
-        except (json.JSONDecodeError, ValueError):
+        except (ValueError, RecursionError):  # JSONDecodeError is a ValueError; so are 5000-digit integers
             raise InputError(f"--set {item!r}: {value!r} is not a number, true/false or a JSON list") from None
         if name in out:
             raise InputError(f"--set {name} is given twice ({out[name]!r} and {v!r}): give it once")

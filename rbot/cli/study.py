@@ -51,7 +51,7 @@ def parse_grid(items) -> dict:
             else:
                 values = [json.loads(v.strip().lower() if v.strip().lower() in ("true", "false") else v.strip())
                           for v in text.split(",")]
-        except json.JSONDecodeError:
+        except (ValueError, RecursionError):  # JSONDecodeError, 5000-digit integers, deep nesting
             raise InputError(f"--grid {item!r}: the values must be numbers, true/false or a JSON list") from None
         if not isinstance(values, list) or not values:
             raise InputError(f"--grid {item!r}: no values")
