@@ -284,3 +284,15 @@ def test_an_interrupted_rgbd_rendering_resumes_and_another_one_starts_again(tmp_
     spec3 = SequenceSpec(n_frames=3, seed=1, variants=("a_regular",), intrinsics=SMALL, photo_background=False)
     write_rgbd_sequence(root, {"house": body}, occ, spec3, depth_noise="none", progress=False)
     assert BopDataset(root).n_frames_of("obj_000001", "test/000011") == 3
+
+
+@requires_render
+def test_demo_with_depth_tracks_with_and_without_depth(tmp_path, capsys):
+    """rbot demo --depth: an RGB-D sequence of the bundled drill, tracked with region + depth and with
+    region alone on the same frames, both printed."""
+    from rbot.cli import main
+
+    assert main(["demo", "--depth", "--frames", "4", "--out", str(tmp_path / "d")]) == 0
+    out = capsys.readouterr().out
+    assert "drill, region + depth: success" in out and "drill, region alone: success" in out
+    assert (tmp_path / "d" / "rgbd" / "rbot_scenes.json").is_file()

@@ -149,6 +149,9 @@ def add_demo_parser(sub):
     p.add_argument("--frames", type=int, default=150, help="frames to render, including frame 0 (>= 2)")
     p.add_argument("--out", default="demo_out")
     p.add_argument("--preset", default="srt3d", choices=["srt3d", "icg"])
+    p.add_argument("--depth", action="store_true",
+                   help="render an RGB-D sequence (BOP layout, with the sensor model) and track it with region + "
+                        "depth and with region alone, printing both")
     p.set_defaults(func=demo)
 
 
@@ -176,6 +179,8 @@ def demo(args) -> int:
                              f"copy it outside {out} and pass the copy, or choose another --out")
     body = centred_body(args.mesh, args.unit, True)
     occluder = centred_body(BUNDLED / "lbracket.obj", "m", True)
+    if args.depth:
+        return _demo_with_depth(args, out, body, occluder)
     print(f"[demo] rendering {args.frames} frames of {body.name} (RBOT-style motion) into {out / 'sequence'}")
     write_sequence(out / "sequence", {body.name: body}, occluder,
                    SequenceSpec(n_frames=args.frames, variants=("a_regular",)), progress=True)
@@ -202,4 +207,34 @@ def demo(args) -> int:
 
     write_frame(out / "overlay_strip.png", image_strip(strip, columns=4))
     print(f"[demo] overlay: {out / 'overlay.mp4'} and {out / 'overlay_strip.png'}")
+    return 0
+
+
+def _demo_with_depth(args, out, body, occluder) -> int:
+    """rbot demo --depth: the RGB-D sequence in out/rgbd, tracked (RBOT protocol) with region + depth
+    and with region alone on the same frames."""
+    from ..bench.layouts import open_dataset
+    from ..bench.protocol import run_sequence
+    from ..bench.rgbd import write_rgbd_sequence
+    from ..bench.sequence import SequenceSpec
+    from ..errors import InputError
+
+    root = out / "rgbd"
+    for p in (args.mesh, BUNDLED / "lbracket.obj"):
+        if Path(p).resolve().is_relative_to(root.resolve()):
+            raise InputError(f"--mesh {p} lies in {root}, which the demo writes; copy it outside {out} and pass the "
+                             "copy, or choose another --out")
+    print(f"[demo] rendering {args.frames} RGB-D frames of {body.name} (RBOT-style motion, structured-light "
+          f"depth noise) into {root}")
+    write_rgbd_sequence(root, {body.name: body}, occluder, SequenceSpec(n_frames=args.frames, variants=("a_regular",)),
+                        progress=True)
+    ds = open_dataset(root)
+    obj = ds.objects[0]
+    scene = ds.variants_of(obj)[0]
+    print("[demo] templates (cached after the first run) and tracking")
+    for name, overrides in (("region + depth", {}), ("region alone", {"depth.enabled": False})):
+        r = run_sequence(make_tracker_factory(args.preset, progress=True, **overrides)(ds, obj, scene), ds, obj, scene)
+        print(f"[demo] {body.name}, {name}: success {100 * r.success_5:.1f} % (5 cm / 5 deg), {r.resets} resets, "
+              f"{r.ms_median:.2f} ms/frame median, mean error {r.mean_translation_error_mm:.1f} mm / "
+              f"{r.mean_rotation_error_deg:.2f} deg")
     return 0
