@@ -371,6 +371,13 @@ def _unknown_name(name, where: str) -> str:
     if name in REMOVED:
         return (f"{where}: {name!r} was measured, not adopted and removed in rbot 0.2.0 (docs/results.md, "
                 f"'Measured and not adopted'; the last commit with it is {LAST_COMMIT_WITH_REMOVED})")
+    if isinstance(name, str) and "." in name:  # a field under the wrong section, or an old name inside one
+        section, _, leaf = name.partition(".")
+        if leaf in RENAMED or leaf in REMOVED:
+            return _unknown_name(leaf, where)
+        homes = [f"{s}.{leaf}" for s, cls in SECTIONS.items() if leaf in {f.name for f in fields(cls)}]
+        if homes:
+            return f"{where}: {name!r} is not in section {section!r}; it is {' or '.join(repr(h) for h in homes)}"
     known = ", ".join(f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls))
     return f"{where}: unknown parameter {name!r}; TrackerConfig has {known}"
 
@@ -469,7 +476,14 @@ class TrackerConfig:
                              f"{{'lines.n_lines': 100}}, got {type(d).__name__}")
         flat = {}
         for k, v in d.items():
-            if k in SECTIONS and isinstance(v, dict):
+            if k in SECTIONS and isinstance(v, SECTIONS[k]):
+                v = {f.name: getattr(v, f.name) for f in fields(v)}
+            if k in SECTIONS and not isinstance(v, dict):
+                if k == "recovery":  # rbot 0.1's flat `recovery: true`
+                    raise InputError(_unknown_name(k, "TrackerConfig.from_dict"))
+                raise InputError(f"TrackerConfig.from_dict: section {k!r} must be a dict of its fields, got "
+                                 f"{type(v).__name__}")
+            if k in SECTIONS:
                 flat.update({f"{k}.{f}": x for f, x in v.items()})
             else:
                 flat[k] = v

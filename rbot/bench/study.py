@@ -63,17 +63,19 @@ def plan(roots, axes: dict, base: dict, preset: str, protocols, frame_step: int,
     if bad or not protocols:
         raise InputError(f"protocols must be among {PROTOCOLS}, got {protocols}")
     points = grid(axes)
-    for ov in points:
-        check_config({**base, **ov})
+    # what each configuration resolves to (check_config's answer: the whole configuration and the
+    # version of what runs it), so that a run kept from a build whose defaults differ is not reused
+    resolved = [check_config({**base, **ov}) for ov in points]
     runs = []
     for root in roots:
         ds = open_dataset(root)
         pairs = sequences(ds, objects, variants)
         for o, v in pairs:
             check_run_arguments(len(ds.poses_of(o, "d_occlusion" if v == MODELED else v)), frame_step, max_frames)
-        for ov in points:
+        for ov, full in zip(points, resolved):
             for p in protocols:
-                spec = dict(preset=preset, config={**base, **ov}, root=str(Path(root).resolve()), protocol=p,
+                config = {**base, **ov} if full is None else full
+                spec = dict(preset=preset, config=config, root=str(Path(root).resolve()), protocol=p,
                             frame_step=frame_step, max_frames=max_frames, pairs=pairs)
                 runs.append(StudyRun(ov, str(root), p, pairs, _key(spec), ds.format))
     return runs

@@ -81,8 +81,11 @@ def run(args) -> int:
         parse_unit(args.mesh_unit)
 
     def check_config(overrides):
+        """The whole configuration the overrides resolve to, and rbot's version (the study's run key)."""
+        from .. import __version__
+
         try:
-            PRESETS[args.preset](overrides)
+            return {"rbot": __version__, **PRESETS[args.preset](overrides).to_flat_dict()}
         except InputError as e:
             raise InputError(f"configuration {overrides}: {e}") from None
 

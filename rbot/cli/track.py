@@ -335,7 +335,7 @@ def run(args) -> int:
         from tqdm import tqdm
 
         bar = tqdm(total=len(source) or None, desc="track", unit="frame")
-    n, warned = 0, False
+    n, warned, past_depth = 0, False, False
     restart = 0  # the stream frame of the tracker's frame 0 (moved by a restart from a detection box)
     t_track = 0.0
     try:
@@ -346,7 +346,11 @@ def run(args) -> int:
                 if frame.shape[:2] != cam.shape:
                     raise InputError(f"frame {i} of {source.name} is {frame.shape[1]}x{frame.shape[0]} but the "
                                      f"camera file says {cam.width}x{cam.height}")
-                depth = depths[i] if depths is not None else None
+                depth = depths[i] if depths is not None and i < len(depths.source) else None
+                if depths is not None and depth is None and not past_depth:  # a video longer than its count said
+                    past_depth = True
+                    print(f"rbot track: warning: no depth frame for frame {i} and on ({len(depths.source)} depth "
+                          "frames); tracked by colour alone from here", file=sys.stderr)
                 if depth is not None and not warned and depth_coverage(depth) < LOW_COVERAGE:
                     warned = True
                     print(f"rbot track: warning: depth frame {i} ({depths.source.files[i]}) has "
