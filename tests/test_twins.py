@@ -115,7 +115,7 @@ class _ScoredTracker:
 
 
 def test_the_choice_counts_twins_of_any_candidate_and_nothing_else(templates_cache):
-    """The mug of /tmp/five a_regular, frame 30 (docs/results.md, seventh session): the two
+    """The mug of /tmp/five a_regular, frame 30 (a frame a twin search met): the two
     candidates are the truth (0.795) and the mug upside down (0.803); their twins score 0.817 (upside
     down) and 0.806 (the truth). The best is upside down; the truth, its twin within 0.02, is nearer
     the track and taken. A candidate 22 deg off the best, nearer the track and as high, is not a
