@@ -5,8 +5,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from . import _kernels
+
 HALF = 5  # rbot.depth_modality.WINDOW_HALF
 OCCLUDED_AT_MOST = 0.5  # rbot.depth_modality.OCCLUDED_AT_MOST
+MIN_POINTS = 10  # rbot.depth_modality.MIN_POINTS
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -181,3 +184,75 @@ def lines_in_view(depth, center, z, occlusion_m):
     for q in range(center.shape[0]):
         out[q] = not occluded(depth, center[q, 0], center[q, 1], z[q], occlusion_m)
     return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def track_iterations_rgbd(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
+                          fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
+                          sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first,
+                          depth, surface_points, surface_normals, radii, depth_sds, occlusion_m, body_radius):
+    """The correspondence iterations first..n_corr-1 of a frame with a depth image, in one call: per
+    iteration the region lines (build_lines; those the depth image shows covered in front of the
+    whole body left out unless most are: rbot.depth_modality.unless_most) and the depth
+    correspondences (correspondences), then per Newton step the sum of both systems, damped and
+    solved. The same arithmetic as rbot.backends.base.Backend.iterations_with_depth; returns (T, steps)."""
+    out_idx = np.empty(n_lines, np.int64)
+    out_c = np.empty((n_lines, 2))
+    out_n = np.empty((n_lines, 2))
+    out_k = np.empty(n_lines)
+    out_dr = np.empty(n_lines)
+    out_mean = np.empty(n_lines)
+    out_var = np.empty(n_lines)
+    out_prob = np.empty((n_lines, D))
+    out_segf = np.empty((0, n_seg))
+    weight = np.empty(n_lines)
+    P = np.empty((surface_points.shape[1], 3))
+    w = np.empty(surface_points.shape[1])
+    steps = 0
+    for i in range(first, n_corr):
+        scale = scales[i] if i < scales.shape[0] else scales[scales.shape[0] - 1]
+        R = T[:3, :3].copy()
+        t = T[:3, 3].copy()
+        v = _kernels.closest_view(orientations, R, t)
+        keep = points_in_view(depth, centers[v, :n_lines], R, t, fx, fy, cx, cy, occlusion_m, t[2] - body_radius)
+        if (~keep).sum() > OCCLUDED_AT_MOST * n_lines:
+            keep[:] = True
+        count = _kernels.build_lines(frame, posterior_f, shift, nbins, centers[v, :n_lines], normals[v, :n_lines],
+                                     d_f[v, :n_lines], d_b[v, :n_lines], R, t, fx, fy, cx, cy, scale, n_seg, h_f, D,
+                                     var_min, min_cont, keep, True, False, out_idx, out_c, out_n, out_k, out_dr,
+                                     out_mean, out_var, out_prob, out_segf)
+        if sds.shape[0] > 0:
+            sd = sds[i] if i < sds.shape[0] else sds[sds.shape[0] - 1]
+            for q in range(count):
+                weight[q] = var_min / (out_k[q] * out_k[q] * sd * sd)
+        else:
+            for q in range(count):
+                weight[q] = 1.0
+        radius = radii[i] if i < radii.shape[0] else radii[radii.shape[0] - 1]
+        dsd = depth_sds[i] if i < depth_sds.shape[0] else depth_sds[depth_sds.shape[0] - 1]
+        Xb, Nb = surface_points[v], surface_normals[v]
+        idx = correspondences(depth, Xb, Nb, R, t, fx, fy, cx, cy, radius, dsd, occlusion_m, P, w)
+        m = len(idx)
+        if m < MIN_POINTS:
+            m = 0
+        Xm, Nm = Xb[idx[:m]], Nb[idx[:m]]
+        for j in range(n_update):
+            A = np.zeros((6, 6))
+            g = np.zeros(6)
+            n = 0
+            if count > 0:
+                A, g, n = _kernels.region_system(T, centers[v, :n_lines], out_idx, out_c, out_n, out_k, out_dr,
+                                                 out_mean, out_var, out_prob, count, weight, fx, fy, cx, cy,
+                                                 j < n_global, learning_rate)
+            if m > 0:
+                A_d, g_d = system(Xm, Nm, P[:m], w[:m], np.ascontiguousarray(T[:3, :3]),
+                                  np.ascontiguousarray(T[:3, 3]))
+                A = A + A_d
+                g = g + g_d
+                n += m
+            if n < min_valid:
+                continue
+            T, ok = _kernels.damped_step(T, A, g, lam_r, lam_t)
+            if ok:
+                steps += 1
+    return T, steps

@@ -238,3 +238,20 @@ def test_numpy_scalars_in_the_config_come_back_as_json():
                                      "motion.prediction": np.bool_(True), "lines.scales": np.array([5, 2, 1])})
     back = TrackerConfig.from_dict(json.loads(json.dumps(c.to_dict())))
     assert back == c and back.lines.scales == (5, 2, 1) and type(back.lines.n_lines) is int
+
+
+@requires_render
+def test_the_fused_rgbd_kernel_takes_the_per_iteration_steps(rgbd):
+    """The compiled backend's one-call RGB-D iterations (rbot._depth_kernels.track_iterations_rgbd)
+    run the same arithmetic in the same order as the per-iteration path: the same pose to the bit."""
+    from rbot.backends.base import Backend
+
+    t, T, frame, depth = rgbd
+    P = _perturbed(T, np.random.default_rng(8))
+    tr = Tracker(t, CAM, backend="numba")
+    tr.reset(frame, T)
+    tr._depth = tr.prepare_depth(depth)
+    iters = range(tr.config.optimizer.n_corr_iterations)
+    fused = tr.backend.iterations_with_depth(tr.method, tr.histograms, frame, P, iters, tr.depth, tr._depth)
+    loop = Backend.iterations_with_depth(tr.backend, tr.method, tr.histograms, frame, P, iters, tr.depth, tr._depth)
+    assert np.array_equal(fused[0], loop[0]) and fused[1] == loop[1]

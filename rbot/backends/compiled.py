@@ -5,7 +5,7 @@ import numpy as np
 
 from .. import _kernels
 from ..correspondence import Lines
-from ..depth_modality import DepthOcclusion, unless_most
+from ..depth_modality import FRONT_SHARE, DepthOcclusion, unless_most
 from ..occlusion import OcclusionMap
 from .base import Backend
 from .numpy_ref import valid_projection
@@ -144,6 +144,29 @@ class CompiledBackend(Backend):
         cam = intrinsics
         _kernels.rasterise_depth(vertices, faces, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),
                                  cam.fx, cam.fy, cam.cx, cam.cy, int(step), out, bool(front_only))
+
+    def iterations_with_depth(self, method, histograms, frame, T, iterations, depth_modality, depth, occlusion=None,
+                              timers=None):
+        """One fused compiled call (rbot._depth_kernels.track_iterations_rgbd) for one body without
+        timing; otherwise the per-iteration path, which does the same arithmetic."""
+        kernels = depth_modality.kernels
+        if (kernels is None or occlusion is not None or (timers is not None and timers.enabled)
+                or not isinstance(iterations, range) or iterations.step != 1 or iterations.start < 0):
+            return super().iterations_with_depth(method, histograms, frame, T, iterations, depth_modality, depth,
+                                                 occlusion, timers)
+        cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
+        lines, opt, dc = cfg.lines, cfg.optimizer, depth_modality.config.depth
+        n = depth_modality.n_points
+        T, steps = kernels.track_iterations_rgbd(
+            frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
+            t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, lines.n_lines, method.scales,
+            iterations.stop, lines.n_segments, method.h_f, lines.distribution_length, method.var_min,
+            lines.min_continuous_distance, method.sds, opt.n_update_iterations, opt.n_global_iterations,
+            opt.learning_rate, opt.tikhonov_rotation, opt.tikhonov_translation, lines.min_valid_lines, iterations.start,
+            depth, np.ascontiguousarray(t.surface_points64[:, :n]), np.ascontiguousarray(t.surface_normals64[:, :n]),
+            np.asarray(dc.radii, np.float64), np.asarray(dc.standard_deviations, np.float64), dc.occlusion_m,
+            depth_modality.line_filter(depth).radius * FRONT_SHARE)
+        return T, int(steps)
 
     def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
         """One fused compiled call for a contiguous range of iterations when there is no timing and
