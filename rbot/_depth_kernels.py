@@ -52,6 +52,20 @@ def visible(Xb, Nb, R, t, out_c, out_nc):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def occlusion_applies(depth, Xc, n, fx, fy, cx, cy, occlusion_m):
+    """Whether the occlusion test applies to the first n camera-frame points Xc: at most
+    OCCLUDED_AT_MOST of those with a measurement read as occluded (more: the pose is behind the surface)."""
+    n_occ, n_meas = 0, 0
+    for j in range(n):
+        u = fx * Xc[j, 0] / Xc[j, 2] + cx
+        v = fy * Xc[j, 1] / Xc[j, 2] + cy
+        d, _, _ = _at(depth, u, v)
+        n_meas += np.isfinite(d)
+        n_occ += occluded(depth, u, v, Xc[j, 2], occlusion_m)
+    return n_occ <= OCCLUDED_AT_MOST * n_meas
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def correspondences(depth, Xb, Nb, R, t, fx, fy, cx, cy, radius, sd, occlusion_m, out_measured, out_weight):
     """The measured point (out_measured, camera frame) and weight 1 / sigma^2 of every visible,
     unoccluded model point with a measurement within `radius` of it; returns the indices of those
@@ -60,14 +74,7 @@ def correspondences(depth, Xb, Nb, R, t, fx, fy, cx, cy, radius, sd, occlusion_m
     Nc = np.empty((Xb.shape[0], 3))
     vis = visible(Xb, Nb, R, t, Xc, Nc)
     keep = np.empty(len(vis), np.int64)
-    n_occ, n_meas = 0, 0
-    for j in range(len(vis)):
-        u = fx * Xc[j, 0] / Xc[j, 2] + cx
-        v = fy * Xc[j, 1] / Xc[j, 2] + cy
-        d, _, _ = _at(depth, u, v)
-        n_meas += np.isfinite(d)
-        n_occ += occluded(depth, u, v, Xc[j, 2], occlusion_m)
-    test_occlusion = n_occ <= OCCLUDED_AT_MOST * max(n_meas, 1)
+    test_occlusion = occlusion_applies(depth, Xc, len(vis), fx, fy, cx, cy, occlusion_m)
     m = 0
     r2 = radius * radius
     for j in range(len(vis)):
@@ -139,14 +146,7 @@ def score(depth, Xb, Nb, R, t, fx, fy, cx, cy, occlusion_m, tolerance):
     Xc = np.empty((Xb.shape[0], 3))
     Nc = np.empty((Xb.shape[0], 3))
     vis = visible(Xb, Nb, R, t, Xc, Nc)
-    n_occ, n_meas = 0, 0
-    for j in range(len(vis)):
-        u = fx * Xc[j, 0] / Xc[j, 2] + cx
-        v = fy * Xc[j, 1] / Xc[j, 2] + cy
-        d, _, _ = _at(depth, u, v)
-        n_meas += np.isfinite(d)
-        n_occ += occluded(depth, u, v, Xc[j, 2], occlusion_m)
-    test_occlusion = n_occ <= OCCLUDED_AT_MOST * n_meas
+    test_occlusion = occlusion_applies(depth, Xc, len(vis), fx, fy, cx, cy, occlusion_m)
     explained, measured = 0, 0
     for j in range(len(vis)):
         z = Xc[j, 2]
@@ -196,16 +196,8 @@ def track_iterations_rgbd(frame, posterior_f, shift, nbins, centers, normals, d_
     whole body left out unless most are: rbot.depth_modality.unless_most) and the depth
     correspondences (correspondences), then per Newton step the sum of both systems, damped and
     solved. The same arithmetic as rbot.backends.base.Backend.iterations_with_depth; returns (T, steps)."""
-    out_idx = np.empty(n_lines, np.int64)
-    out_c = np.empty((n_lines, 2))
-    out_n = np.empty((n_lines, 2))
-    out_k = np.empty(n_lines)
-    out_dr = np.empty(n_lines)
-    out_mean = np.empty(n_lines)
-    out_var = np.empty(n_lines)
-    out_prob = np.empty((n_lines, D))
-    out_segf = np.empty((0, n_seg))
-    weight = np.empty(n_lines)
+    out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_prob, out_segf, weight = _kernels.line_buffers(
+        n_lines, D, n_seg)
     P = np.empty((surface_points.shape[1], 3))
     w = np.empty(surface_points.shape[1])
     steps = 0
@@ -221,13 +213,7 @@ def track_iterations_rgbd(frame, posterior_f, shift, nbins, centers, normals, d_
                                      d_f[v, :n_lines], d_b[v, :n_lines], R, t, fx, fy, cx, cy, scale, n_seg, h_f, D,
                                      var_min, min_cont, keep, True, False, out_idx, out_c, out_n, out_k, out_dr,
                                      out_mean, out_var, out_prob, out_segf)
-        if sds.shape[0] > 0:
-            sd = sds[i] if i < sds.shape[0] else sds[sds.shape[0] - 1]
-            for q in range(count):
-                weight[q] = var_min / (out_k[q] * out_k[q] * sd * sd)
-        else:
-            for q in range(count):
-                weight[q] = 1.0
+        _kernels.line_weights(weight, out_k, count, sds, i, var_min)
         radius = radii[i] if i < radii.shape[0] else radii[radii.shape[0] - 1]
         dsd = depth_sds[i] if i < depth_sds.shape[0] else depth_sds[depth_sds.shape[0] - 1]
         Xb, Nb = surface_points[v], surface_normals[v]

@@ -559,6 +559,26 @@ def rasterise_depth(vertices, faces, R, t, fx, fy, cx, cy, step, out, front_only
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def line_weights(weight, k, count, sds, i, var_min):
+    """weight[:count] of correspondence iteration i: 1 (SRT3D), or ICG's var_min / (k^2 sd_i^2)."""
+    if sds.shape[0] > 0:
+        sd = sds[i] if i < sds.shape[0] else sds[sds.shape[0] - 1]
+        for q in range(count):
+            weight[q] = var_min / (k[q] * k[q] * sd * sd)
+    else:
+        for q in range(count):
+            weight[q] = 1.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def line_buffers(n_lines, D, n_seg):
+    """The output arrays of build_lines for n_lines lines (no segment probabilities) and their weights."""
+    return (np.empty(n_lines, np.int64), np.empty((n_lines, 2)), np.empty((n_lines, 2)), np.empty(n_lines),
+            np.empty(n_lines), np.empty(n_lines), np.empty(n_lines), np.empty((n_lines, D)), np.empty((0, n_seg)),
+            np.empty(n_lines))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
                      fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
                      sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first=0,
@@ -568,16 +588,8 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
     (occ_depth, rbot.occlusion), lines they cover are dropped in every iteration. Returns (T, steps)."""
     keep = np.ones(n_lines, dtype=np.bool_)
     occluded = occ_depth.shape[0] > 0
-    out_idx = np.empty(n_lines, np.int64)
-    out_c = np.empty((n_lines, 2))
-    out_n = np.empty((n_lines, 2))
-    out_k = np.empty(n_lines)
-    out_dr = np.empty(n_lines)
-    out_mean = np.empty(n_lines)
-    out_var = np.empty(n_lines)
-    out_prob = np.empty((n_lines, D))
-    out_segf = np.empty((0, n_seg))
-    weight = np.empty(n_lines)
+    out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_prob, out_segf, weight = line_buffers(
+        n_lines, D, n_seg)
     steps = 0
     for i in range(first, n_corr):
         scale = scales[i] if i < scales.shape[0] else scales[scales.shape[0] - 1]
@@ -594,13 +606,7 @@ def track_iterations(frame, posterior_f, shift, nbins, centers, normals, d_f, d_
                             out_var, out_prob, out_segf)
         if count < min_valid:
             continue
-        if sds.shape[0] > 0:
-            sd = sds[i] if i < sds.shape[0] else sds[sds.shape[0] - 1]
-            for q in range(count):
-                weight[q] = var_min / (out_k[q] * out_k[q] * sd * sd)
-        else:
-            for q in range(count):
-                weight[q] = 1.0
+        line_weights(weight, out_k, count, sds, i, var_min)
         T, n = newton_updates(T, centers[v, :n_lines], out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var,
                               out_prob, count, weight, fx, fy, cx, cy, n_update, n_global, learning_rate,
                               lam_r, lam_t, min_valid)
