@@ -190,7 +190,8 @@ def lines_in_view(depth, center, z, occlusion_m):
 def track_iterations_rgbd(frame, posterior_f, shift, nbins, centers, normals, d_f, d_b, orientations, T,
                           fx, fy, cx, cy, n_lines, scales, n_corr, n_seg, h_f, D, var_min, min_cont,
                           sds, n_update, n_global, learning_rate, lam_r, lam_t, min_valid, first,
-                          depth, surface_points, surface_normals, radii, depth_sds, occlusion_m, body_radius):
+                          depth, surface_points, surface_normals, n_points, radii, depth_sds, occlusion_m,
+                          body_radius):
     """The correspondence iterations first..n_corr-1 of a frame with a depth image, in one call: per
     iteration the region lines (build_lines; those the depth image shows covered in front of the
     whole body left out unless most are: rbot.depth_modality.unless_most) and the depth
@@ -198,8 +199,8 @@ def track_iterations_rgbd(frame, posterior_f, shift, nbins, centers, normals, d_
     solved. The same arithmetic as rbot.backends.base.Backend.iterations_with_depth; returns (T, steps)."""
     out_idx, out_c, out_n, out_k, out_dr, out_mean, out_var, out_prob, out_segf, weight = _kernels.line_buffers(
         n_lines, D, n_seg)
-    P = np.empty((surface_points.shape[1], 3))
-    w = np.empty(surface_points.shape[1])
+    P = np.empty((n_points, 3))
+    w = np.empty(n_points)
     steps = 0
     for i in range(first, n_corr):
         scale = scales[i] if i < scales.shape[0] else scales[scales.shape[0] - 1]
@@ -216,7 +217,7 @@ def track_iterations_rgbd(frame, posterior_f, shift, nbins, centers, normals, d_
         _kernels.line_weights(weight, out_k, count, sds, i, var_min)
         radius = radii[i] if i < radii.shape[0] else radii[radii.shape[0] - 1]
         dsd = depth_sds[i] if i < depth_sds.shape[0] else depth_sds[depth_sds.shape[0] - 1]
-        Xb, Nb = surface_points[v], surface_normals[v]
+        Xb, Nb = surface_points[v, :n_points], surface_normals[v, :n_points]
         idx = correspondences(depth, Xb, Nb, R, t, fx, fy, cx, cy, radius, dsd, occlusion_m, P, w)
         m = len(idx)
         if m < MIN_POINTS:

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .method import Projection
+
 WINDOW_HALF = 5  # the search window is sampled on (2 * WINDOW_HALF + 1)^2 pixels
 _OFFSETS = np.stack(np.meshgrid(np.arange(-WINDOW_HALF, WINDOW_HALF + 1),
                                 np.arange(-WINDOW_HALF, WINDOW_HALF + 1)), -1).reshape(-1, 2).astype(np.float64)
@@ -61,11 +63,15 @@ class DepthPoints:
         return len(self.weight)
 
 
+def _model(templates, T, n: int):
+    """The closest view's first n surface points and normals at pose T (body frame, float64)."""
+    view = templates.closest_view(T)
+    return templates.surface_points64[view, :n], templates.surface_normals64[view, :n]
+
+
 def _visible_points(templates, T, n: int):
     """Closest view's first n surface points at pose T that face the camera: (X_b, n_b, X_c, n_c)."""
-    view = templates.closest_view(T)
-    Xb = templates.surface_points64[view, :n]
-    Nb = templates.surface_normals64[view, :n]
+    Xb, Nb = _model(templates, T, n)
     R, t = T[:3, :3], T[:3, 3]
     Xc = Xb @ R.T + t
     Nc = Nb @ R.T
@@ -81,6 +87,17 @@ def _sample(depth, u, v):
     out = np.full(u.shape, np.nan)
     out[inside] = depth[iv[inside], iu[inside]]
     return out, iu, iv
+
+
+def _occlusion_applied(depth, u, v, z, occlusion_m: float):
+    """(measured depth at (u, v), occluded mask) of visible model points, the mask all False when
+    more than OCCLUDED_AT_MOST of the measured points read as occluded: the pose is then behind the
+    measured surface, not behind an occluder (rbot._depth_kernels.occlusion_applies, the same rule)."""
+    d, _, _ = _sample(depth, u, v)
+    occ = _occluded(depth, u, v, z, occlusion_m)
+    if occ.sum() > OCCLUDED_AT_MOST * np.isfinite(d).sum():
+        occ[:] = False
+    return d, occ
 
 
 def _occluded(depth, u, v, z, occlusion_m: float) -> np.ndarray:
@@ -109,12 +126,6 @@ class DepthModality:
 
             self.kernels = _depth_kernels
 
-    def _model(self, T):
-        """The closest view's first n_points surface points and normals (body frame, float64)."""
-        view = self.templates.closest_view(T)
-        return (self.templates.surface_points64[view, :self.n_points],
-                self.templates.surface_normals64[view, :self.n_points])
-
     @property
     def available(self) -> bool:
         """Whether the templates carry surface points (files of format 2 do)."""
@@ -131,17 +142,21 @@ class DepthModality:
         depth image is checked even then, so that a wrong one is never passed over in silence."""
         if depth is None:
             return None
+        d = self.check(depth)
+        return d if self.enabled else None
+
+    def check(self, depth):
+        """A raw depth image checked and undistorted like the frames (rbot.depth_image.undistort_depth)."""
         from .depth_image import undistort_depth
 
-        d = undistort_depth(depth, self.intrinsics)
-        return d if self.enabled else None
+        return undistort_depth(depth, self.intrinsics)
 
     def correspondences(self, depth, T, i: int) -> DepthPoints | None:
         """The measured point of every visible model point at pose T in iteration i, or None when
         fewer than MIN_POINTS were found."""
         cfg, cam = self.config.depth, self.intrinsics
         if self.kernels is not None:
-            Xb, Nb = self._model(T)
+            Xb, Nb = _model(self.templates, T, self.n_points)
             P, w = np.empty((len(Xb), 3)), np.empty(len(Xb))
             idx = self.kernels.correspondences(depth, Xb, Nb, np.ascontiguousarray(T[:3, :3]),
                                                np.ascontiguousarray(T[:3, 3]), cam.fx, cam.fy, cam.cx, cam.cy,
@@ -154,9 +169,8 @@ class DepthModality:
             return None
         z = Xc[:, 2]
         u, v = cam.fx * Xc[:, 0] / z + cam.cx, cam.fy * Xc[:, 1] / z + cam.cy
-        occ = _occluded(depth, u, v, z, cfg.occlusion_m)
-        measured = np.isfinite(_sample(depth, u, v)[0])
-        keep = ~occ if occ.sum() <= OCCLUDED_AT_MOST * max(measured.sum(), 1) else np.ones(len(z), bool)
+        _, occ = _occlusion_applied(depth, u, v, z, cfg.occlusion_m)
+        keep = ~occ
         r = cfg.radius(i)
         step = np.maximum(cam.fx * r / (z * WINDOW_HALF), 1.0)  # px between window samples
         su = u[:, None] + step[:, None] * _OFFSETS[:, 0]
@@ -198,7 +212,7 @@ class DepthModality:
         MIN_POINTS were measured (no depth to judge by)."""
         cfg, cam = self.config.depth, self.intrinsics
         if self.kernels is not None:
-            Xb, Nb = self._model(T)
+            Xb, Nb = _model(self.templates, T, self.n_points)
             explained, measured, n_visible = self.kernels.score(
                 depth, Xb, Nb, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), cam.fx, cam.fy,
                 cam.cx, cam.cy, cfg.occlusion_m, cfg.score_tolerance_m)
@@ -209,53 +223,42 @@ class DepthModality:
             return None
         z = Xc[:, 2]
         u, v = cam.fx * Xc[:, 0] / z + cam.cx, cam.fy * Xc[:, 1] / z + cam.cy
-        d, _, _ = _sample(depth, u, v)
-        measured = np.isfinite(d)
-        occ = _occluded(depth, u, v, z, cfg.occlusion_m)
-        if occ.sum() <= OCCLUDED_AT_MOST * measured.sum():
-            measured &= ~occ
+        d, occ = _occlusion_applied(depth, u, v, z, cfg.occlusion_m)
+        measured = np.isfinite(d) & ~occ
         if measured.sum() < MIN_POINTS:
             return None
         tolerance = cfg.score_tolerance_m * np.maximum(z[measured], 1.0) ** 2  # the noise grows with z^2
         return float(np.mean(np.abs(d[measured] - z[measured]) <= tolerance))
 
-    def line_filter(self, depth) -> "DepthOcclusion":
-        """The region lines' occlusion test for this frame's depth image (DepthOcclusion)."""
-        return DepthOcclusion(depth, self.config.depth.occlusion_m, 0.5 * self.templates.diameter, self.kernels)
+    def line_filter(self, depth, T) -> "DepthOcclusion":
+        """The region lines' occlusion test in this frame's depth image for the body at pose T."""
+        z_front = float(T[2, 3]) - 0.5 * self.templates.diameter * FRONT_SHARE
+        return DepthOcclusion(depth, self.config.depth.occlusion_m, z_front, self.kernels)
 
     def lines_occlusion(self, depth, T, other=None):
         """The region lines' occlusion test at pose T: the depth image's, and `other`'s (the other
         bodies of a MultiTracker) where there is one."""
-        in_depth = self.line_filter(depth).at(T)
+        in_depth = self.line_filter(depth, T)
         return in_depth if other is None else (lambda c, X: other(c, X) & in_depth(c, X))
 
     def covered_share(self, depth, T, n_lines: int) -> float:
         """The share of the first n_lines contour points of T's closest view that the depth image
         shows covered by something in front of the body (the colour model is not updated at a pose
         an occluder covers: it would learn the occluder's colours)."""
-        t, cam = self.templates, self.intrinsics
-        Xc = t.centers64[t.closest_view(T), :n_lines] @ T[:3, :3].T + T[:3, 3]
-        Xc = Xc[Xc[:, 2] > 1e-6]
-        if not len(Xc):
+        proj = Projection(self.templates, T, n_lines, self.intrinsics)
+        if not proj.ok.any():
             return 0.0
-        c = np.column_stack([cam.fx * Xc[:, 0] / Xc[:, 2] + cam.cx, cam.fy * Xc[:, 1] / Xc[:, 2] + cam.cy])
-        return float(1.0 - self.line_filter(depth).at(T)(c, Xc).mean())
+        return float(1.0 - self.line_filter(depth, T)(proj.center[proj.ok], proj.Xc[proj.ok]).mean())
 
 
 class DepthOcclusion:
     """occlusion(center (M, 2), Xc (M, 3)) -> keep mask for the region lines: False where the depth
-    image shows something occlusion_m in front of the body's nearest possible depth at the pose
-    set by at(T) (the origin's depth minus the bounding radius). The compiled backend tests the
-    template points of a view in one call instead (kernels.points_in_view)."""
+    image shows something occlusion_m in front of z_front, the body's nearest possible depth at its
+    pose (DepthModality.line_filter). The compiled backend tests the template points of a view in
+    one call instead (kernels.points_in_view)."""
 
-    def __init__(self, depth, occlusion_m: float, radius: float, kernels=None):
-        self.depth, self.occlusion_m, self.radius, self.kernels = depth, occlusion_m, radius, kernels
-        self.z_front = np.inf
-
-    def at(self, T) -> "DepthOcclusion":
-        """The test for the body at pose T."""
-        self.z_front = float(T[2, 3]) - self.radius * FRONT_SHARE
-        return self
+    def __init__(self, depth, occlusion_m: float, z_front: float, kernels=None):
+        self.depth, self.occlusion_m, self.z_front, self.kernels = depth, occlusion_m, z_front, kernels
 
     def __call__(self, center, Xc):
         z = np.minimum(Xc[:, 2], self.z_front)

@@ -177,7 +177,7 @@ class MultiTracker:
                              + (f" of length {len(poses)}" if hasattr(poses, "__len__") else ""))
         frame = self.trackers[0].prepare_frame(frame)
         T0 = [check_pose(T, f"poses[{k}]") for k, T in enumerate(poses)]
-        prepared = next((d for d in (tr.prepare_depth(depth) for tr in self.trackers) if d is not None), None)
+        prepared = None if depth is None else self.trackers[0].depth.check(depth)  # once; each body decides below
         start = [tr.motion.predict(T) if tr.config.motion.prediction and not _refine else T
                  for tr, T in zip(self.trackers, T0)]
         results = [None] * self.n_bodies

@@ -95,17 +95,11 @@ class Backend:
         depth correspondences, then per Newton step the sum of both systems, damped and solved;
         (T, n_steps)."""
         cfg = method.config
-        in_depth = depth_modality.line_filter(depth)
-        if occlusion is None:
-            lines_occlusion = in_depth
-        else:
-            def lines_occlusion(center, Xc):
-                return occlusion(center, Xc) & in_depth(center, Xc)
         n_steps = 0
         for i in iterations:
             t0 = timers.tic() if timers else 0.0
-            in_depth.at(T)
-            lines = self.lines(method, histograms, frame, T, cfg.lines.scale(i), None, lines_occlusion)
+            lines = self.lines(method, histograms, frame, T, cfg.lines.scale(i), None,
+                               depth_modality.lines_occlusion(depth, T, occlusion))
             points = depth_modality.correspondences(depth, T, i)
             if timers:
                 timers.toc("lines", t0)

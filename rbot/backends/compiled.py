@@ -41,7 +41,7 @@ class CompiledBackend(Backend):
                 keep = occlusion.kernels.points_in_view(
                     occlusion.depth, method.templates.centers64[view, :method.config.lines.n_lines],
                     np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), cam.fx, cam.fy, cam.cx, cam.cy,
-                    occlusion.occlusion_m, occlusion.at(T).z_front)
+                    occlusion.occlusion_m, occlusion.z_front)
                 keep = unless_most(keep[:method.config.lines.n_lines])
         else:
             proj, keep = valid_projection(method, T, scale, view, occlusion)
@@ -150,38 +150,41 @@ class CompiledBackend(Backend):
         """One fused compiled call (rbot._depth_kernels.track_iterations_rgbd) for one body without
         timing; otherwise the per-iteration path, which does the same arithmetic."""
         kernels = depth_modality.kernels
-        if (kernels is None or occlusion is not None or (timers is not None and timers.enabled)
-                or not isinstance(iterations, range) or iterations.step != 1 or iterations.start < 0):
+        if kernels is None or occlusion is not None or not _fusable(iterations, timers):
             return super().iterations_with_depth(method, histograms, frame, T, iterations, depth_modality, depth,
                                                  occlusion, timers)
-        cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
-        lines, opt, dc = cfg.lines, cfg.optimizer, depth_modality.config.depth
-        n = depth_modality.n_points
+        dc, t = depth_modality.config.depth, method.templates
         T, steps = kernels.track_iterations_rgbd(
-            frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
-            t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, lines.n_lines, method.scales,
-            iterations.stop, lines.n_segments, method.h_f, lines.distribution_length, method.var_min,
-            lines.min_continuous_distance, method.sds, opt.n_update_iterations, opt.n_global_iterations,
-            opt.learning_rate, opt.tikhonov_rotation, opt.tikhonov_translation, lines.min_valid_lines, iterations.start,
-            depth, np.ascontiguousarray(t.surface_points64[:, :n]), np.ascontiguousarray(t.surface_normals64[:, :n]),
-            np.asarray(dc.radii, np.float64), np.asarray(dc.standard_deviations, np.float64), dc.occlusion_m,
-            depth_modality.line_filter(depth).radius * FRONT_SHARE)
+            *_fused_region_args(method, histograms, frame, T, iterations), depth, t.surface_points64,
+            t.surface_normals64, depth_modality.n_points, np.asarray(dc.radii, np.float64),
+            np.asarray(dc.standard_deviations, np.float64), dc.occlusion_m, 0.5 * t.diameter * FRONT_SHARE)
         return T, int(steps)
 
     def iterations(self, method, histograms, frame, T, iterations, occlusion=None, timers=None, fused=True):
         """One fused compiled call for a contiguous range of iterations when there is no timing and
         no occlusion, or occlusion by a depth image (rbot.occlusion.OcclusionMap)."""
         if (not fused or (occlusion is not None and not isinstance(occlusion, OcclusionMap))
-                or (timers is not None and timers.enabled)
-                or not isinstance(iterations, range) or iterations.step != 1 or iterations.start < 0):
+                or not _fusable(iterations, timers)):
             return super().iterations(method, histograms, frame, T, iterations, occlusion, timers)
-        cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
-        lines, opt = cfg.lines, cfg.optimizer
-        T, n = _kernels.track_iterations(
-            frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
+        T, n = _kernels.track_iterations(*_fused_region_args(method, histograms, frame, T, iterations),
+                                         *_occlusion_args(occlusion))
+        return T, int(n)
+
+
+def _fusable(iterations, timers) -> bool:
+    """Whether a fused call can run the iterations: a contiguous range from >= 0, and no stage timing."""
+    return (not (timers is not None and timers.enabled) and isinstance(iterations, range) and iterations.step == 1
+            and iterations.start >= 0)
+
+
+def _fused_region_args(method, histograms, frame, T, iterations) -> tuple:
+    """The region arguments both fused kernels take first (_kernels.track_iterations,
+    _depth_kernels.track_iterations_rgbd), for the correspondence iterations `iterations` from T."""
+    cfg, cam, t, h = method.config, method.intrinsics, method.templates, histograms
+    lines, opt = cfg.lines, cfg.optimizer
+    return (frame, h.posterior_f, h.shift, h.n_bins, t.centers64, t.normals64, t.fg_distances64, t.bg_distances64,
             t.orientations, np.ascontiguousarray(T), cam.fx, cam.fy, cam.cx, cam.cy, lines.n_lines, method.scales,
             iterations.stop, lines.n_segments, method.h_f, lines.distribution_length, method.var_min,
             lines.min_continuous_distance, method.sds, opt.n_update_iterations, opt.n_global_iterations,
-            opt.learning_rate, opt.tikhonov_rotation, opt.tikhonov_translation, lines.min_valid_lines, iterations.start,
-            *_occlusion_args(occlusion))
-        return T, int(n)
+            opt.learning_rate, opt.tikhonov_rotation, opt.tikhonov_translation, lines.min_valid_lines,
+            iterations.start)

@@ -67,7 +67,7 @@ def read_detections(path, intrinsics=None) -> dict:
 
     from ..errors import InputError
     from ..geometry import check_entering_pose
-    from ..io import read_text
+    from ..io import _RepeatedKey, _unique_keys, read_text  # the JSON files' repeated-key check
     from ..pose_search import check_box
 
     out = {}
@@ -80,7 +80,7 @@ def read_detections(path, intrinsics=None) -> dict:
         except json.JSONDecodeError as e:
             raise InputError(f"{where}: not JSON ({e.msg})") from None
         except _RepeatedKey as e:
-            raise InputError(f"{where}: {e}") from None
+            raise InputError(f"{where}: \"{e.args[0]}\" is given twice; give each field once") from None
         except (ValueError, RecursionError):  # json's own: an integer of more than 4,300 digits, too deep a nesting
             raise InputError(f"{where}: not a detection (a number of more than 4,300 digits, or lists nested too "
                              "deep)") from None
@@ -109,20 +109,6 @@ def read_detections(path, intrinsics=None) -> dict:
                     raise InputError(f"{where}: {e}") from None
             det = ("box", d["frame"], box)
         out.setdefault(at, []).append(det)
-    return out
-
-
-class _RepeatedKey(ValueError):
-    pass
-
-
-def _unique_keys(pairs) -> dict:
-    """A JSON object whose keys are given once (json.loads keeps the last of a repeated one)."""
-    out = {}
-    for k, v in pairs:
-        if k in out:
-            raise _RepeatedKey(f"\"{k}\" is given twice; give each field once")
-        out[k] = v
     return out
 
 
